@@ -1,0 +1,22 @@
+# The model library: pure math and file loading, no gRPC, no threads.
+add_library(equidiff_model
+  src/config.cc
+  src/safetensors.cc
+  src/model_params.cc
+  src/scene.cc
+  src/encoder.cc
+  src/denoiser.cc
+  src/gemm.cc
+  src/schedule.cc
+  src/noise.cc
+  src/diffusion_batch.cc
+  src/engine.cc
+)
+target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# EIGEN_USE_BLAS: Eigen hands its large float products outside the diffusion loop (GRU, GAT,
+# load-time tables) to OpenBLAS; the loop itself uses the fixed-order kernel of gemm.h.
+target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
+target_link_libraries(equidiff_model
+  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
+  PRIVATE nlohmann_json::nlohmann_json)
+target_compile_options(equidiff_model PRIVATE -Wall -Wextra)

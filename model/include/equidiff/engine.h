@@ -1,0 +1,56 @@
+// Offline inference API: load a weights file once, then turn scenes into trajectory samples.
+// Used by the tests, the benchmark, the evaluator and the server. Scenes are encoded once;
+// their sample rows share one DiffusionBatch, and rows of later jobs join as earlier ones
+// finish, so rows at different steps and of different samplers are batched together.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "equidiff/diffusion_batch.h"
+#include "equidiff/model_params.h"
+#include "equidiff/scene.h"
+
+namespace equidiff {
+
+struct SamplerSpec {
+  SamplerKind kind = SamplerKind::kDdpm;
+  int ddim_steps = 20;  // used when kind == kDdim
+};
+
+struct SampleJob {
+  Scene scene;
+  int num_samples = 20;
+  uint64_t seed = 0;  // sample i draws from the stream (seed, i)
+  SamplerSpec sampler;
+};
+
+struct JobResult {
+  // num_samples trajectories of future_len points each, world frame.
+  std::vector<std::vector<Point>> samples;
+};
+
+class Engine {
+ public:
+  static absl::StatusOr<std::unique_ptr<Engine>> Load(const std::string& weights_path);
+  static absl::StatusOr<std::unique_ptr<Engine>> FromFile(SafetensorsFile file);
+
+  const ModelConfig& config() const { return params_.config; }
+  const ModelParams& params() const { return params_; }
+  const std::map<std::string, std::string>& metadata() const { return metadata_; }
+
+  absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
+  absl::StatusOr<SceneContext> Encode(const Scene& scene) const;
+
+  // Runs every job with at most `max_rows` sample rows in flight.
+  absl::StatusOr<std::vector<JobResult>> Run(const std::vector<SampleJob>& jobs, int max_rows = 320) const;
+
+ private:
+  ModelParams params_;
+  std::map<std::string, std::string> metadata_;
+};
+
+}  // namespace equidiff

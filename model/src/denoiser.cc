@@ -1,0 +1,156 @@
+#include "equidiff/denoiser.h"
+
+#include "equidiff/gemm.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace equidiff {
+namespace {
+
+// out = w * in over the first `cols` columns, with the fixed-order kernel of gemm.h.
+void Product(const Matrix& w, const Matrix& in, Matrix& out, int cols) {
+  Gemm(w.data(), static_cast<int>(w.rows()), in.data(), static_cast<int>(in.rows()), out.data(),
+       static_cast<int>(out.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()), cols);
+}
+
+}  // namespace
+
+Denoiser::Denoiser(const ModelParams& p, int max_rows) : p_(p), max_rows_(max_rows) {
+  const ModelConfig& cfg = p.config;
+  const int c = cfg.channels;
+  const int w = 2 * max_rows;
+  xin_.resize(cfg.input_rows(), w);
+  x_.resize(c, w);
+  xt_.resize(c, w);
+  qkz_.resize(3 * c, w);
+  att_.resize(c, w);
+  tmp_.resize(c, w);
+  q1u_.resize(2 * c, w);
+  relu_.resize(c, w);
+  e_.resize(cfg.future_len, w);
+  scores_.resize(1 + cfg.max_neighbours);
+  gate_.resize(c);
+}
+
+// xt_ = VNLayerNorm(x_): V_c / n_c * LayerNorm(n)_c, n_c = sqrt(|V_c|^2 + eps_n^2).
+void Denoiser::VnLayerNorm(const Vector& gamma, const Vector& beta, int cols) {
+  const int c = p_.config.channels;
+  const float eps2 = static_cast<float>(p_.config.norm_eps * p_.config.norm_eps);
+  const float ln_eps = static_cast<float>(p_.config.layernorm_eps);
+  for (int col = 0; col < cols; col += 2) {
+    auto vx = x_.col(col), vy = x_.col(col + 1);
+    auto ox = xt_.col(col), oy = xt_.col(col + 1);
+    // ox temporarily holds the norms.
+    ox = (vx.array().square() + vy.array().square() + eps2).sqrt();
+    const float mean = ox.mean();
+    const float var = (ox.array() - mean).square().mean();
+    const float inv = 1.0f / std::sqrt(var + ln_eps);
+    for (int i = 0; i < c; ++i) {
+      const float n = ox[i];
+      const float scale = ((n - mean) * inv * gamma[i] + beta[i]) / n;
+      ox[i] = vx[i] * scale;
+      oy[i] = vy[i] * scale;
+    }
+  }
+}
+
+// att_ = concat_h sum_s softmax_s(<Q_h, K_sh>_F / sqrt(2C/H)) Z_sh over s = self + neighbours.
+void Denoiser::Attention(const BlockParams&, int block, const DenoiseRow* rows, int count) {
+  const int c = p_.config.channels, heads = p_.config.heads, g = c / heads;
+  const float scale = 1.0f / std::sqrt(2.0f * g);
+  for (int r = 0; r < count; ++r) {
+    const SceneContext& ctx = *rows[r].ctx;
+    const int n = ctx.num_neighbours;
+    const Matrix& mk = ctx.mem_k[block];
+    const Matrix& mz = ctx.mem_z[block];
+    for (int h = 0; h < heads; ++h) {
+      auto q = qkz_.block(h * g, 2 * r, g, 2);
+      auto k_self = qkz_.block(c + h * g, 2 * r, g, 2);
+      auto z_self = qkz_.block(2 * c + h * g, 2 * r, g, 2);
+      scores_[0] = q.cwiseProduct(k_self).sum() * scale;
+      for (int j = 0; j < n; ++j) scores_[1 + j] = q.cwiseProduct(mk.block(h * g, 2 * j, g, 2)).sum() * scale;
+      const float mx = scores_.head(n + 1).maxCoeff();
+      scores_.head(n + 1) = (scores_.head(n + 1).array() - mx).exp();
+      const float inv_sum = 1.0f / scores_.head(n + 1).sum();
+      auto out = att_.block(h * g, 2 * r, g, 2);
+      out = z_self * (scores_[0] * inv_sum);
+      for (int j = 0; j < n; ++j) out += mz.block(h * g, 2 * j, g, 2) * (scores_[1 + j] * inv_sum);
+    }
+  }
+}
+
+// relu_ = VNReLU from q1u_ = [W_1 V; U V]: keep q where <q,k> >= 0, else drop its k part.
+void Denoiser::VnRelu(int cols) {
+  const int c = p_.config.channels;
+  const float eps = static_cast<float>(p_.config.vnrelu_eps);
+  for (int col = 0; col < cols; col += 2) {
+    for (int i = 0; i < c; ++i) {
+      const float qx = q1u_(i, col), qy = q1u_(i, col + 1);
+      const float kx = q1u_(c + i, col), ky = q1u_(c + i, col + 1);
+      const float dot = qx * kx + qy * ky;
+      if (dot >= 0) {
+        relu_(i, col) = qx;
+        relu_(i, col + 1) = qy;
+      } else {
+        const float f = dot / (kx * kx + ky * ky + eps);
+        relu_(i, col) = qx - f * kx;
+        relu_(i, col + 1) = qy - f * ky;
+      }
+    }
+  }
+}
+
+void Denoiser::Run(const DenoiseRow* rows, int count) {
+  const ModelConfig& cfg = p_.config;
+  const int c = cfg.channels, tf = cfg.future_len, th = cfg.history_offsets();
+  const int w = 2 * count;
+
+  // 1-2. X_in = [Y; O_0] scaled row-wise by the context fusion W_fi u + b_fi.
+  for (int r = 0; r < count; ++r) {
+    const DenoiseRow& row = rows[r];
+    auto gain = row.ctx->fuse_in + p_.fuse_in.step_table.col(row.k);
+    for (int t = 0; t < tf; ++t) {
+      xin_(t, 2 * r) = row.y[2 * t] * gain[t];
+      xin_(t, 2 * r + 1) = row.y[2 * t + 1] * gain[t];
+    }
+    for (int t = 0; t < th; ++t) {
+      xin_(tf + t, 2 * r) = row.ctx->history(t, 0) * gain[tf + t];
+      xin_(tf + t, 2 * r + 1) = row.ctx->history(t, 1) * gain[tf + t];
+    }
+  }
+  // 3. Lift.
+  Product(p_.lift, xin_, x_, w);
+  // 4. Blocks.
+  for (int l = 0; l < static_cast<int>(p_.blocks.size()); ++l) {
+    const BlockParams& blk = p_.blocks[l];
+    VnLayerNorm(blk.ln1_gamma, blk.ln1_beta, w);
+    Product(blk.w_qkz, xt_, qkz_, w);
+    Attention(blk, l, rows, count);
+    Product(blk.w_o, att_, tmp_, w);
+    for (int r = 0; r < count; ++r) {
+      gate_ = rows[r].ctx->gates[l].head(c) + blk.gate.step_table.col(rows[r].k).head(c);
+      x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
+    }
+    VnLayerNorm(blk.ln2_gamma, blk.ln2_beta, w);
+    Product(blk.w_1u, xt_, q1u_, w);
+    VnRelu(w);
+    Product(blk.w_2, relu_, tmp_, w);
+    for (int r = 0; r < count; ++r) {
+      gate_ = rows[r].ctx->gates[l].tail(c) + blk.gate.step_table.col(rows[r].k).tail(c);
+      x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
+    }
+  }
+  // 5. Output and context fusion out.
+  Product(p_.out, x_, e_, w);
+  for (int r = 0; r < count; ++r) {
+    const DenoiseRow& row = rows[r];
+    for (int t = 0; t < tf; ++t) {
+      const float gain = row.ctx->fuse_out[t] + p_.fuse_out.step_table(t, row.k);
+      row.eps[2 * t] = e_(t, 2 * r) * gain;
+      row.eps[2 * t + 1] = e_(t, 2 * r + 1) * gain;
+    }
+  }
+}
+
+}  // namespace equidiff

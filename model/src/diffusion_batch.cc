@@ -1,0 +1,102 @@
+#include "equidiff/diffusion_batch.h"
+
+#include <algorithm>
+
+#include "equidiff/noise.h"
+
+namespace equidiff {
+
+DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows)
+    : p_(p), denoiser_(p, max_rows), slots_(max_rows) {
+  const int dims = 2 * p.config.future_len;
+  x_.resize(dims, max_rows);
+  eps_.resize(dims, max_rows);
+  z_.resize(dims, max_rows);
+  free_.reserve(max_rows);
+  active_.reserve(max_rows);
+  finished_.reserve(max_rows);
+  rows_.resize(max_rows);
+  for (int i = max_rows - 1; i >= 0; --i) free_.push_back(i);
+}
+
+void DiffusionBatch::DrawNoise(const Slot& s, int iteration, float* out) {
+  const int dims = 2 * p_.config.future_len;
+  IterationNormals(s.spec.seed, s.spec.sample_index, iteration, out, dims);
+  if (s.spec.noise_rotation) {
+    const Eigen::Matrix2f& r = *s.spec.noise_rotation;
+    for (int t = 0; t < dims; t += 2) {
+      const float zx = out[t], zy = out[t + 1];
+      out[t] = zx * r(0, 0) + zy * r(1, 0);
+      out[t + 1] = zx * r(0, 1) + zy * r(1, 1);
+    }
+  }
+}
+
+int DiffusionBatch::Add(const RowSpec& spec) {
+  if (free_.empty()) return -1;
+  const int slot = free_.back();
+  free_.pop_back();
+  Slot& s = slots_[slot];
+  s.spec = spec;
+  s.iteration = 0;
+  s.used = true;
+  DrawNoise(s, 0, x_.col(slot).data());
+  active_.push_back(slot);
+  return slot;
+}
+
+void DiffusionBatch::Remove(int slot) {
+  if (!slots_[slot].used) return;
+  slots_[slot].used = false;
+  active_.erase(std::find(active_.begin(), active_.end(), slot));
+  auto f = std::find(finished_.begin(), finished_.end(), slot);
+  if (f != finished_.end()) finished_.erase(f);
+  free_.push_back(slot);
+}
+
+void DiffusionBatch::Step() {
+  int n = 0;
+  for (int slot : active_) {
+    const Slot& s = slots_[slot];
+    if (s.iteration >= s.spec.schedule->iterations()) continue;  // finished, awaiting removal
+    rows_[n++] = {s.spec.ctx, s.spec.schedule->timesteps[s.iteration], x_.col(slot).data(),
+                  eps_.col(slot).data()};
+  }
+  if (n == 0) return;
+  denoiser_.Run(rows_.data(), n);
+  for (int slot : active_) {
+    Slot& s = slots_[slot];
+    const Schedule& sch = *s.spec.schedule;
+    const int it = s.iteration;
+    if (it >= sch.iterations()) continue;
+    auto x = x_.col(slot);
+    x = sch.a[it] * x + sch.b[it] * eps_.col(slot);
+    if (sch.sigma[it] > 0) {
+      DrawNoise(s, it + 1, z_.col(slot).data());
+      x += sch.sigma[it] * z_.col(slot);
+    }
+    if (++s.iteration == sch.iterations()) finished_.push_back(slot);
+  }
+}
+
+void DiffusionBatch::Positions(int slot, double* out) const {
+  const ModelConfig& cfg = p_.config;
+  const SceneContext& ctx = *slots_[slot].spec.ctx;
+  const bool residual = cfg.parameterisation == Parameterisation::kCvResidual;
+  // Accumulate in float like the twin's cumsum, then place in the world frame in double.
+  float sx = 0, sy = 0;
+  const float scale = static_cast<float>(cfg.future_scale);
+  for (int t = 0; t < cfg.future_len; ++t) {
+    float ox = x_(2 * t, slot) * scale, oy = x_(2 * t + 1, slot) * scale;
+    if (residual) {
+      ox += ctx.last_offset[0];
+      oy += ctx.last_offset[1];
+    }
+    sx += ox;
+    sy += oy;
+    out[2 * t] = ctx.now.x + sx;
+    out[2 * t + 1] = ctx.now.y + sy;
+  }
+}
+
+}  // namespace equidiff

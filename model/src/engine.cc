@@ -1,0 +1,88 @@
+#include "equidiff/engine.h"
+
+#include <deque>
+
+#include "absl/strings/str_cat.h"
+
+namespace equidiff {
+
+absl::StatusOr<std::unique_ptr<Engine>> Engine::Load(const std::string& path) {
+  auto file = ReadSafetensors(path);
+  if (!file.ok()) return file.status();
+  auto engine = FromFile(std::move(*file));
+  if (!engine.ok()) return absl::Status(engine.status().code(), absl::StrCat(path, ": ", engine.status().message()));
+  return engine;
+}
+
+absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file) {
+  auto cfg_it = file.metadata.find("config");
+  if (cfg_it == file.metadata.end())
+    return absl::InvalidArgumentError("weights: __metadata__ has no 'config' entry");
+  auto fmt = file.metadata.find("format_version");
+  if (fmt == file.metadata.end() || fmt->second != "1")
+    return absl::InvalidArgumentError("weights: __metadata__ 'format_version' must be \"1\"");
+  auto cfg = ParseModelConfig(cfg_it->second);
+  if (!cfg.ok()) return cfg.status();
+  auto params = BindModelParams(file, *cfg);
+  if (!params.ok()) return params.status();
+  auto engine = std::unique_ptr<Engine>(new Engine());
+  engine->params_ = std::move(*params);
+  engine->metadata_ = std::move(file.metadata);
+  return engine;
+}
+
+absl::StatusOr<Schedule> Engine::MakeSchedule(const SamplerSpec& spec) const {
+  if (spec.kind == SamplerKind::kDdpm) return DdpmSchedule(config());
+  return DdimSchedule(config(), spec.ddim_steps);
+}
+
+absl::StatusOr<SceneContext> Engine::Encode(const Scene& scene) const {
+  if (auto s = ValidateScene(scene, config()); !s.ok()) return s;
+  return EncodeScene(params_, scene);
+}
+
+absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>& jobs, int max_rows) const {
+  if (max_rows < 1) return absl::InvalidArgumentError("max_rows must be >= 1");
+  std::vector<SceneContext> contexts;
+  std::vector<Schedule> schedules;
+  std::vector<JobResult> results(jobs.size());
+  std::deque<RowSpec> pending;
+  contexts.reserve(jobs.size());
+  schedules.reserve(jobs.size());
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    if (jobs[j].num_samples < 1)
+      return absl::InvalidArgumentError(absl::StrCat("jobs[", j, "].num_samples must be >= 1"));
+    auto ctx = Encode(jobs[j].scene);
+    if (!ctx.ok()) return absl::InvalidArgumentError(absl::StrCat("jobs[", j, "]: ", ctx.status().message()));
+    auto sch = MakeSchedule(jobs[j].sampler);
+    if (!sch.ok()) return absl::InvalidArgumentError(absl::StrCat("jobs[", j, "]: ", sch.status().message()));
+    contexts.push_back(std::move(*ctx));
+    schedules.push_back(std::move(*sch));
+    results[j].samples.assign(jobs[j].num_samples, std::vector<Point>(config().future_len));
+  }
+  for (size_t j = 0; j < jobs.size(); ++j)
+    for (int i = 0; i < jobs[j].num_samples; ++i)
+      pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i), nullptr,
+                         (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
+
+  DiffusionBatch batch(params_, max_rows);
+  std::vector<double> pos(2 * config().future_len);
+  while (!pending.empty() || batch.active() > 0) {
+    while (!pending.empty() && !batch.full()) {
+      batch.Add(pending.front());
+      pending.pop_front();
+    }
+    batch.Step();
+    const std::vector<int> done = batch.finished();
+    for (int slot : done) {
+      const uint64_t tag = batch.spec(slot).tag;
+      batch.Positions(slot, pos.data());
+      auto& out = results[tag >> 32].samples[tag & 0xffffffffu];
+      for (int t = 0; t < config().future_len; ++t) out[t] = {pos[2 * t], pos[2 * t + 1]};
+      batch.Remove(slot);
+    }
+  }
+  return results;
+}
+
+}  // namespace equidiff

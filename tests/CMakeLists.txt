@@ -1,0 +1,42 @@
+set(EQUIDIFF_FIXTURE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)
+add_library(equidiff_test_support STATIC support/test_scenes.cc)
+target_include_directories(equidiff_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(equidiff_test_support PUBLIC equidiff_model GTest::gtest GTest::gmock nlohmann_json::nlohmann_json)
+target_compile_definitions(equidiff_test_support PUBLIC EQUIDIFF_FIXTURE_DIR="${EQUIDIFF_FIXTURE_DIR}")
+
+function(equidiff_test name)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE equidiff_test_support GTest::gtest_main)
+  add_test(NAME ${name} COMMAND ${name})
+endfunction()
+
+equidiff_test(safetensors_test)
+equidiff_test(schedule_test)
+equidiff_test(equivariance_test)
+equidiff_test(parity_test)
+equidiff_test(batching_test)
+# Counts malloc calls made from our code (Eigen included) during the diffusion loop.
+target_link_options(batching_test PRIVATE -Wl,--wrap=malloc)
+
+# When PyTorch is installed, regenerate the parity fixture from the twin's current code and
+# check (a) it equals the committed one and (b) the C++ engine matches the fresh one too, so
+# the fixture cannot drift from the code.
+find_program(DEBIAN_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(DEBIAN_PYTHON)
+  execute_process(COMMAND ${DEBIAN_PYTHON} -c "import torch" RESULT_VARIABLE torch_missing OUTPUT_QUIET ERROR_QUIET)
+  if(torch_missing EQUAL 0)
+    set(fresh ${CMAKE_CURRENT_BINARY_DIR}/fresh_fixture)
+    add_test(NAME parity_fixture_regenerate
+      COMMAND ${DEBIAN_PYTHON} ${CMAKE_SOURCE_DIR}/training/tools/check_parity_fixture.py
+              ${EQUIDIFF_FIXTURE_DIR} ${fresh})
+    set_tests_properties(parity_fixture_regenerate PROPERTIES FIXTURES_SETUP fresh_fixture)
+    add_test(NAME parity_test_fresh_fixture COMMAND parity_test)
+    set_tests_properties(parity_test_fresh_fixture PROPERTIES
+      FIXTURES_REQUIRED fresh_fixture ENVIRONMENT "EQUIDIFF_FIXTURE_DIR=${fresh}")
+    add_test(NAME pytorch_twin_tests
+      COMMAND ${DEBIAN_PYTHON} -m pytest -q ${CMAKE_SOURCE_DIR}/training/tests
+      WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/training)
+  else()
+    message(STATUS "PyTorch not found for ${DEBIAN_PYTHON}: twin tests and fixture regeneration skipped")
+  endif()
+endif()

@@ -1,0 +1,48 @@
+"""Reverse diffusion for the PyTorch twin, with the shared noise streams of noise.py, so that
+its samples can be compared one to one with the C++ engine's."""
+import numpy as np
+import torch
+
+from . import noise, schedule
+
+
+def make_schedule(cfg, sampler="ddpm", steps=None):
+    if sampler == "ddpm":
+        return schedule.ddpm(cfg)
+    if sampler == "ddim":
+        return schedule.ddim(cfg, steps)
+    raise ValueError(f"unknown sampler {sampler!r}")
+
+
+@torch.inference_mode()
+def sample(model, target, nbr_pos, nbr_len, num_samples, seed, sched, snapshots=None,
+           noise_rotation=None):
+    """-> world positions (B, num_samples, T_f, 2). Sample i of scene b uses the noise stream
+    (seed + b, i). `snapshots`, if a list, receives x after every iteration (R, T_f, 2).
+    `noise_rotation` (2x2), if given, rotates every noise draw z -> z R: the equivariance
+    test's way to feed a rotated scene the rotated noise."""
+    cfg = model.cfg
+    b = target.shape[0]
+    ctx = model.encode(target, nbr_pos, nbr_len)
+    rows = torch.arange(b).repeat_interleave(num_samples)
+    sample_idx = np.tile(np.arange(num_samples), b)
+    seeds = seed + rows.numpy()
+    rctx = model.select(ctx, rows)
+    dims = 2 * cfg.future_len
+
+    def draw(iteration):
+        z = np.stack([noise.normals(s, i, iteration, dims) for s, i in zip(seeds, sample_idx)])
+        z = torch.from_numpy(z).reshape(-1, cfg.future_len, 2)
+        return z if noise_rotation is None else z @ noise_rotation
+
+    x = draw(0)
+    for it, k in enumerate(sched.timesteps):
+        kk = torch.full((x.shape[0],), int(k), dtype=torch.long)
+        eps = model.denoise(x, kk, rctx)
+        x = float(sched.a[it]) * x + float(sched.b[it]) * eps
+        if sched.sigma[it] > 0:
+            x = x + float(sched.sigma[it]) * draw(it + 1)
+        if snapshots is not None:
+            snapshots.append(x.clone())
+    pos = model.to_positions(x, target[rows, -1], rctx["last_offset"])
+    return pos.reshape(b, num_samples, cfg.future_len, 2)
