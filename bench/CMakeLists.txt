@@ -1,1 +1,2 @@
-
+add_executable(denoiser_bench denoiser_bench.cc)
+target_link_libraries(denoiser_bench PRIVATE equidiff_model)

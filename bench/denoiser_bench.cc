@@ -1,0 +1,92 @@
+// Denoiser throughput (sample-steps/s) against the machine's fp32 GEMM rate, measured in the
+// same run, plus one 20-sample DDPM-200 scene end to end and peak memory.
+// usage: denoiser_bench WEIGHTS   (prints JSON lines, one per configuration)
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstdio>
+#include <random>
+
+#include "Eigen/Core"
+#include "equidiff/engine.h"
+
+using namespace equidiff;
+using Clock = std::chrono::steady_clock;
+
+static double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+
+static Scene MakeScene(std::mt19937& gen, int neighbours) {
+  std::normal_distribution<double> n(0, 1);
+  Scene s;
+  for (int t = 0; t < 15; ++t) s.target.push_back({0.1 * n(gen), -28 + 2.0 * t});
+  for (int j = 0; j < neighbours; ++j) {
+    const double x = 3.7 * (j % 5 - 2), y = 45 * n(gen) / 3;
+    s.neighbours.emplace_back();
+    for (int t = 0; t < 15; ++t) s.neighbours.back().push_back({x, y - 28 + 2.0 * t});
+  }
+  return s;
+}
+
+// Best-of-three fp32 GEMM rate of OpenBLAS on a large square product (all threads).
+static double GemmPeak() {
+  const int n = 1536;
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n), c(n, n);
+  c.noalias() = a * b;
+  double best = 0;
+  for (int r = 0; r < 3; ++r) {
+    auto t0 = Clock::now();
+    c.noalias() = a * b;
+    best = std::max(best, 2.0 * n * n * n / Seconds(t0));
+  }
+  return best;
+}
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: %s WEIGHTS\n", argv[0]);
+    return 2;
+  }
+  auto engine = Engine::Load(argv[1]);
+  if (!engine.ok()) {
+    std::fprintf(stderr, "%s\n", std::string(engine.status().message()).c_str());
+    return 1;
+  }
+  const ModelConfig& cfg = (*engine)->config();
+  const double peak = GemmPeak();
+  std::printf("{\"gemm_peak_flops\": %.4g}\n", peak);
+  std::mt19937 gen(1);
+  Schedule ddpm = DdpmSchedule(cfg);
+  const double c = cfg.channels;
+  for (int neighbours : {8, 32}) {
+    for (int rows : {1, 20, 320, 1280}) {
+      std::vector<SceneContext> ctx;
+      for (int s = 0; s < (rows + 19) / 20; ++s) ctx.push_back(*(*engine)->Encode(MakeScene(gen, neighbours)));
+      DiffusionBatch batch((*engine)->params(), rows);
+      for (int r = 0; r < rows; ++r) batch.Add({&ctx[r / 20], &ddpm, 1, static_cast<uint64_t>(r), nullptr, 0});
+      batch.Step();  // warm-up
+      int steps = 0;
+      auto t0 = Clock::now();
+      while (steps < 150 && (steps < 3 || Seconds(t0) < 1.0)) {
+        batch.Step();
+        ++steps;
+      }
+      const double sec = Seconds(t0);
+      const double rate = rows * steps / sec;
+      // Multiply-adds x 2 per sample-step: the GEMMs on the 2 columns of a row, plus attention.
+      const double flops = 2.0 * 2 * (c * cfg.input_rows() + cfg.blocks * 7 * c * c + cfg.future_len * c) +
+                           cfg.blocks * 2.0 * 2 * 2 * (1 + neighbours) * c;
+      std::printf("{\"neighbours\": %d, \"rows\": %d, \"sample_steps_per_s\": %.1f, \"flops_per_sample_step\": %.0f, "
+                  "\"fraction_of_gemm_peak\": %.3f}\n", neighbours, rows, rate, flops, rate * flops / peak);
+      std::fflush(stdout);
+    }
+  }
+  SampleJob job{MakeScene(gen, 8), 20, 7, {}};
+  (void)(*engine)->Run({job}, 20);
+  auto t0 = Clock::now();
+  auto res = (*engine)->Run({job}, 20);
+  const double ms = Seconds(t0) * 1e3;
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  std::printf("{\"end_to_end_20_samples_ddpm200_ms\": %.1f, \"peak_rss_mib\": %.1f}\n", ms, ru.ru_maxrss / 1024.0);
+  return res.ok() ? 0 : 1;
+}

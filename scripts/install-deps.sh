@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages the project builds and tests with (idempotent).
+set -euo pipefail
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
+  build-essential cmake git ca-certificates \
+  libeigen3-dev libabsl-dev nlohmann-json3-dev libopenblas-dev \
+  libgtest-dev libgmock-dev \
+  python3 python3-numpy python3-torch python3-pytest
