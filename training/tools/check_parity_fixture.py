@@ -1,5 +1,6 @@
 """Regenerates the parity fixture into FRESH_DIR and checks it equals the committed one
-(numbers within 1e-5 relative, same tensors), so that a change to the twin that moves its
+(numbers within 1e-3 relative: a code change moves them by far more, while
+float32 BLAS kernels chosen per CPU move the 200-step samples by up to ~6e-5; same tensors), so that a change to the twin that moves its
 outputs cannot pass with a stale fixture. usage: check_parity_fixture.py COMMITTED_DIR FRESH_DIR
 """
 import json
@@ -41,7 +42,7 @@ def main(committed, fresh):
             continue
         err = abs(a - b) / max(1.0, abs(a))
         worst = max(worst, err)
-        if err > 1e-5:
+        if err > 1e-3:
             sys.exit(f"stale fixture: {k} committed {a} regenerated {b}; rerun make_parity_fixture.py")
     wa, _ = safetensors_io.load(os.path.join(committed, "parity_weights.safetensors"))
     wb, _ = safetensors_io.load(os.path.join(fresh, "parity_weights.safetensors"))

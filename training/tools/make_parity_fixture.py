@@ -35,7 +35,7 @@ def randomise(model, gen):
             if name.endswith("ln.weight") or name.startswith("fuse_in"):
                 p.add_(1.0)
             if name.startswith("fuse_out"):   # keep eps_hat O(0.1) so 200 DDPM steps stay finite
-                p.mul_(0.1)
+                p.mul_(0.03)
 
 
 def track(gen, start, velocity, n, wobble=0.3):
