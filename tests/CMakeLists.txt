@@ -40,3 +40,14 @@ if(DEBIAN_PYTHON)
     message(STATUS "PyTorch not found for ${DEBIAN_PYTHON}: twin tests and fixture regeneration skipped")
   endif()
 endif()
+
+# Data pipeline tests on the real NGSIM subset shipped in the shared data folder (or
+# EQUIDIFF_NGSIM_SUBSET given to cmake).
+set(EQUIDIFF_NGSIM_SUBSET "${CMAKE_SOURCE_DIR}/../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt"
+    CACHE FILEPATH "the real NGSIM US-101 subset")
+foreach(t ngsim_reader_test sample_builder_test)
+  add_executable(${t} ${t}.cc)
+  target_link_libraries(${t} PRIVATE equidiff_data GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${t} PRIVATE EQUIDIFF_NGSIM_SUBSET="${EQUIDIFF_NGSIM_SUBSET}")
+  add_test(NAME ${t} COMMAND ${t})
+endforeach()

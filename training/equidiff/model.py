@@ -76,12 +76,14 @@ class ContextEncoder(nn.Module):
         return F.elu(agg + self.gat_b)
 
     def forward(self, tgt_x, tgt_valid, nbr_x, nbr_valid, nbr_mask):
-        b, n = nbr_mask.shape
-        t = tgt_x.shape[1]
-        xs = torch.cat([tgt_x, nbr_x.reshape(b * n, t, 2)], 0)
-        vs = torch.cat([tgt_valid, nbr_valid.reshape(b * n, t)], 0)
+        b = nbr_mask.shape[0]
+        # Only real neighbours go through the GRU (padding slots would be most of the work).
+        xs = torch.cat([tgt_x, nbr_x[nbr_mask]], 0)
+        vs = torch.cat([tgt_valid, nbr_valid[nbr_mask]], 0)
         h = self.run_gru(xs, vs)
-        h0, hn = h[:b], h[b:].reshape(b, n, -1)
+        h0 = h[:b]
+        hn = h.new_zeros(*nbr_mask.shape, h.shape[-1])
+        hn[nbr_mask] = h[b:]
         c = h0 if self.cfg.variant == "equidiff-ctx" else self.gat(h0, hn, nbr_mask)
         return c, hn
 

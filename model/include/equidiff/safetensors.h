@@ -31,3 +31,9 @@ absl::StatusOr<SafetensorsFile> ParseSafetensors(const std::string& bytes, const
 std::string ShapeString(const std::vector<int64_t>& shape);
 
 }  // namespace equidiff
+
+namespace equidiff {
+// Writes tensors (sorted by name, 8-byte aligned header) and string metadata.
+absl::Status WriteSafetensors(const std::string& path, const std::map<std::string, TensorData>& tensors,
+                              const std::map<std::string, std::string>& metadata);
+}  // namespace equidiff

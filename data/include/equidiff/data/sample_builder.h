@@ -1,0 +1,46 @@
+// Turns one NGSIM period (rows of one file) into model samples (DATA.md "Samples"):
+// 10 Hz -> 5 Hz (even frames), 15 history + 25 future points all present, neighbours chosen by
+// the same SelectNeighbours the server uses, and the vehicle-id split (70 / 10 / 20 % of the
+// period's largest id). Samples whose window has a gap inside the track are dropped and counted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "equidiff/config.h"
+#include "equidiff/data/ngsim_reader.h"
+#include "equidiff/scene.h"
+
+namespace equidiff::data {
+
+enum class Split { kTrain = 0, kVal = 1, kTest = 2 };
+
+struct Sample {
+  int32_t vehicle = 0;
+  int32_t frame = 0;  // NGSIM frame of "now"
+  Split split = Split::kTrain;
+  Scene scene;                 // history and neighbours, NGSIM local frame, metres
+  std::vector<Point> future;   // future_len points
+};
+
+struct BuildStats {
+  int64_t rows = 0, vehicles = 0, samples = 0;
+  int64_t dropped_gap = 0;          // windows inside a track with a missing frame
+  int64_t neighbours_total = 0;
+  std::array<int64_t, 3> per_split{};
+};
+
+struct BuildOptions {
+  int frame_step = 2;       // 10 Hz -> 5 Hz
+  int sample_stride = 2;    // frames between a vehicle's samples (0.2 s)
+  double train_fraction = 0.7, val_fraction = 0.8;  // of the period's largest vehicle id
+};
+
+Split SplitForVehicle(int32_t vehicle, int32_t max_vehicle, const BuildOptions& options);
+
+// `rows` is one period in any order. Samples come out sorted by (vehicle, frame).
+std::vector<Sample> BuildSamples(const std::vector<NgsimRow>& rows, const ModelConfig& config,
+                                 const BuildOptions& options, BuildStats* stats);
+
+}  // namespace equidiff::data

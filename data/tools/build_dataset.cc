@@ -1,0 +1,122 @@
+// build_dataset: NGSIM-layout files (raw or CSV; real or simulated) -> train / val / test
+// dataset files and a manifest. Each input file is one period: the vehicle-id split is per file.
+// usage: build_dataset --out DIR [--skip_malformed] [--location us-101] FILE...
+#include <openssl/evp.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "equidiff/data/dataset_io.h"
+#include "nlohmann/json.hpp"
+
+ABSL_FLAG(std::string, out, "", "output directory");
+ABSL_FLAG(bool, skip_malformed, false, "skip and count malformed rows instead of failing");
+ABSL_FLAG(std::string, location, "", "CSV export only: keep rows of this Location");
+ABSL_FLAG(std::string, name, "dataset", "file name prefix: NAME-train.safetensors, ...");
+
+namespace {
+
+std::string Sha256(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  std::vector<char> buf(1 << 20);
+  while (in.read(buf.data(), buf.size()) || in.gcount() > 0) EVP_DigestUpdate(ctx, buf.data(), in.gcount());
+  unsigned char md[32];
+  unsigned int n = 0;
+  EVP_DigestFinal_ex(ctx, md, &n);
+  EVP_MD_CTX_free(ctx);
+  std::string hex;
+  for (unsigned i = 0; i < n; ++i) absl::StrAppend(&hex, absl::Hex(md[i], absl::kZeroPad2));
+  return hex;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("NGSIM-layout files -> EquiDiff dataset files. usage: build_dataset --out DIR FILE...");
+  std::vector<char*> files = absl::ParseCommandLine(argc, argv);
+  files.erase(files.begin());
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (out.empty() || files.empty()) {
+    std::fprintf(stderr, "usage: build_dataset --out DIR [--skip_malformed] FILE...\n");
+    return 2;
+  }
+  std::filesystem::create_directories(out);
+  equidiff::ModelConfig cfg;  // history/future lengths, radius and neighbour count of MODEL.md
+  equidiff::data::BuildOptions opts;
+  std::vector<equidiff::data::Sample> all;
+  nlohmann::json sources = nlohmann::json::array();
+  equidiff::data::BuildStats total;
+  for (const char* file : files) {
+    equidiff::data::ReaderOptions ro;
+    ro.skip_malformed = absl::GetFlag(FLAGS_skip_malformed);
+    ro.location = absl::GetFlag(FLAGS_location);
+    ro.progress = [file](int64_t rows, int64_t bytes, int64_t size) {
+      std::fprintf(stderr, "\r%s: %lld rows, %.0f%%", file, static_cast<long long>(rows), 100.0 * bytes / std::max<int64_t>(size, 1));
+    };
+    auto reader = equidiff::data::NgsimReader::Open(file, ro);
+    if (!reader.ok()) {
+      std::fprintf(stderr, "%s\n", std::string(reader.status().message()).c_str());
+      return 1;
+    }
+    std::vector<equidiff::data::NgsimRow> rows;
+    equidiff::data::NgsimRow row;
+    while (true) {
+      auto more = reader->Next(&row);
+      if (!more.ok()) {
+        std::fprintf(stderr, "\n%s\n", std::string(more.status().message()).c_str());
+        return 1;
+      }
+      if (!*more) break;
+      rows.push_back(row);
+    }
+    equidiff::data::BuildStats st;
+    auto samples = equidiff::data::BuildSamples(rows, cfg, opts, &st);
+    std::fprintf(stderr, "\r%s: %lld rows, %lld vehicles, %lld samples (%lld dropped for gaps), %lld malformed rows skipped\n",
+                 file, static_cast<long long>(st.rows), static_cast<long long>(st.vehicles),
+                 static_cast<long long>(st.samples), static_cast<long long>(st.dropped_gap),
+                 static_cast<long long>(reader->skipped()));
+    sources.push_back({{"file", std::filesystem::path(file).filename().string()}, {"sha256", Sha256(file)},
+                       {"layout", reader->is_csv() ? "csv" : "raw"}, {"rows", st.rows},
+                       {"malformed_rows_skipped", reader->skipped()}, {"vehicles", st.vehicles},
+                       {"samples", st.samples}, {"dropped_gap", st.dropped_gap},
+                       {"train", st.per_split[0]}, {"val", st.per_split[1]}, {"test", st.per_split[2]}});
+    for (auto& s : samples) all.push_back(std::move(s));
+  }
+  nlohmann::json manifest = {
+      {"sources", sources},
+      {"split_rule", "per source file: vehicle id <= 0.7 x max id -> train, <= 0.8 x -> val, else test"},
+      {"settings", {{"frame_step", opts.frame_step}, {"sample_stride_frames", opts.sample_stride},
+                    {"history_points", cfg.history_len}, {"future_points", cfg.future_len},
+                    {"neighbour_radius_m", cfg.neighbour_radius}, {"max_neighbours", cfg.max_neighbours},
+                    {"units", "metres (feet x 0.3048); x = Local_X (lateral), y = Local_Y (longitudinal)"}}},
+      {"files", nlohmann::json::object()}};
+  const char* names[3] = {"train", "val", "test"};
+  for (int split = 0; split < 3; ++split) {
+    std::vector<const equidiff::data::Sample*> part;
+    int64_t nbrs = 0;
+    for (const auto& s : all)
+      if (static_cast<int>(s.split) == split) {
+        part.push_back(&s);
+        nbrs += s.scene.neighbours.size();
+      }
+    const std::string path = absl::StrCat(out, "/", absl::GetFlag(FLAGS_name), "-", names[split], ".safetensors");
+    auto st = equidiff::data::WriteDataset(path, part, cfg, {{"split", names[split]}, {"sources", sources.dump()}});
+    if (!st.ok()) {
+      std::fprintf(stderr, "%s\n", std::string(st.message()).c_str());
+      return 1;
+    }
+    manifest["files"][names[split]] = {{"file", std::filesystem::path(path).filename().string()},
+                                       {"samples", part.size()}, {"neighbours", nbrs}};
+    std::fprintf(stderr, "%s: %zu samples, %.2f neighbours per sample\n", path.c_str(), part.size(),
+                 part.empty() ? 0.0 : double(nbrs) / part.size());
+  }
+  std::ofstream(absl::StrCat(out, "/", absl::GetFlag(FLAGS_name), "-manifest.json")) << manifest.dump(2) << "\n";
+  return 0;
+}
