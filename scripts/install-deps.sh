@@ -6,6 +6,7 @@ SUDO=""
 $SUDO apt-get update -qq
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
   build-essential cmake git ca-certificates \
-  libeigen3-dev libabsl-dev nlohmann-json3-dev libopenblas-dev \
+  libeigen3-dev libabsl-dev nlohmann-json3-dev libopenblas-dev libssl-dev \
+  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libspdlog-dev \
   libgtest-dev libgmock-dev \
   python3 python3-numpy python3-torch python3-pytest
