@@ -28,8 +28,14 @@ set(BLA_VENDOR OpenBLAS)
 find_package(BLAS REQUIRED)
 
 find_package(OpenSSL REQUIRED)
+find_package(Protobuf REQUIRED)  # module mode: Debian's protobuf ships no CMake config
+find_package(gRPC CONFIG REQUIRED)
+find_package(spdlog REQUIRED)
+
 add_subdirectory(model)
 add_subdirectory(data)
+add_subdirectory(proto)
+add_subdirectory(server)
 if(EQUIDIFF_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

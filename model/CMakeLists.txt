@@ -11,6 +11,7 @@ add_library(equidiff_model
   src/noise.cc
   src/diffusion_batch.cc
   src/engine.cc
+  src/stats.cc
 )
 target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # EIGEN_USE_BLAS: Eigen hands its large float products outside the diffusion loop (GRU, GAT,

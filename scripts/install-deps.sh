@@ -8,5 +8,6 @@ DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recomme
   build-essential cmake git ca-certificates \
   libeigen3-dev libabsl-dev nlohmann-json3-dev libopenblas-dev libssl-dev \
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libspdlog-dev \
+  libcpp-httplib-dev pkg-config \
   libgtest-dev libgmock-dev \
   python3 python3-numpy python3-torch python3-pytest

@@ -51,3 +51,8 @@ foreach(t ngsim_reader_test sample_builder_test)
   target_compile_definitions(${t} PRIVATE EQUIDIFF_NGSIM_SUBSET="${EQUIDIFF_NGSIM_SUBSET}")
   add_test(NAME ${t} COMMAND ${t})
 endforeach()
+
+# The real gRPC server on loopback.
+add_executable(server_test server_test.cc)
+target_link_libraries(server_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+add_test(NAME server_test COMMAND server_test)

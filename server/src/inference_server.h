@@ -1,0 +1,61 @@
+// Wires the pieces into one process: engine, scheduler, gRPC service (+ health and
+// reflection), and the Prometheus endpoint. Start() refuses to run on a bad weights file.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "equidiff/engine.h"
+#include "grpcpp/grpcpp.h"
+#include "metrics.h"
+#include "scheduler.h"
+#include "service.h"
+
+namespace httplib {
+class Server;
+}
+
+namespace equidiff::server {
+
+struct ServerOptions {
+  std::string address = "0.0.0.0:50051";  // port 0 picks a free port
+  std::string metrics_address;             // host:port for /metrics; empty = no endpoint
+  SchedulerOptions scheduler;
+  Limits limits;
+  int max_message_bytes = 4 << 20;
+};
+
+class InferenceServer {
+ public:
+  static absl::StatusOr<std::unique_ptr<InferenceServer>> Start(const std::string& weights_path, ServerOptions options);
+  ~InferenceServer();
+
+  int port() const { return port_; }
+  int metrics_port() const { return metrics_port_; }
+  const Engine& engine() const { return *engine_; }
+  Metrics& metrics() { return metrics_; }
+
+  // Health goes NOT_SERVING, new calls get UNAVAILABLE, running ones may finish until `grace`
+  // runs out (then they are cancelled), then the server stops. Safe to call more than once.
+  void Shutdown(std::chrono::milliseconds grace);
+  void Wait() { server_->Wait(); }
+
+ private:
+  InferenceServer() = default;
+  std::unique_ptr<Engine> engine_;
+  Metrics metrics_;
+  std::unique_ptr<Scheduler> scheduler_;
+  std::unique_ptr<EquiDiffService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<httplib::Server> http_;
+  std::thread http_thread_;
+  int port_ = 0, metrics_port_ = 0;
+  std::once_flag shutdown_once_;
+};
+
+// SHA-256 of a file, hex.
+absl::StatusOr<std::string> FileSha256(const std::string& path);
+
+}  // namespace equidiff::server

@@ -1,0 +1,59 @@
+// equidiff_server: serves EquiDiff trajectory predictions over gRPC.
+#include <signal.h>
+
+#include <cstdio>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "inference_server.h"
+#include "spdlog/spdlog.h"
+
+ABSL_FLAG(std::string, address, "0.0.0.0:50051", "gRPC listen address");
+ABSL_FLAG(std::string, weights, EQUIDIFF_DEFAULT_WEIGHTS, "EquiDiff weights file (safetensors)");
+ABSL_FLAG(std::string, metrics_address, "0.0.0.0:9090", "Prometheus /metrics HTTP address; empty to disable");
+ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per compute thread)");
+ABSL_FLAG(double, max_queue_delay_ms, 2.0, "how long an idle compute thread waits to fill its first batch");
+ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int, compute_threads, 1, "compute threads, each with its own batch");
+ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
+ABSL_FLAG(int, max_agents, 256, "most agents in one request");
+ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
+ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requests may finish");
+ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error");
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("EquiDiff gRPC inference server");
+  absl::ParseCommandLine(argc, argv);
+  spdlog::set_level(spdlog::level::from_str(absl::GetFlag(FLAGS_log_level)));
+  // Block the shutdown signals in every thread; one thread waits for them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  equidiff::server::ServerOptions o;
+  o.address = absl::GetFlag(FLAGS_address);
+  o.metrics_address = absl::GetFlag(FLAGS_metrics_address);
+  o.scheduler.max_batch_rows = absl::GetFlag(FLAGS_max_batch_rows);
+  o.scheduler.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
+  o.scheduler.max_queue_size = absl::GetFlag(FLAGS_max_queue_size);
+  o.scheduler.compute_threads = absl::GetFlag(FLAGS_compute_threads);
+  o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
+  o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
+  o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
+  auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
+  if (!server.ok()) {
+    spdlog::critical("cannot start: {}", server.status().ToString());
+    return 1;
+  }
+  std::printf("listening on port %d\n", (*server)->port());
+  std::fflush(stdout);
+  int sig = 0;
+  sigwait(&signals, &sig);
+  spdlog::info("received signal {}", sig);
+  (*server)->Shutdown(std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_drain_seconds) * 1000)));
+  return 0;
+}

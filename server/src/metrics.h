@@ -1,0 +1,48 @@
+// Server metrics in the Prometheus text exposition format: requests by status, queue and
+// compute time histograms, batch rows, queue depth, samples. Thread-safe; cheap to update.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <map>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace equidiff::server {
+
+class Histogram {
+ public:
+  explicit Histogram(std::vector<double> bounds);
+  void Observe(double v);
+  std::string Render(const std::string& name, const std::string& help) const;
+
+ private:
+  mutable std::mutex mu_;
+  std::vector<double> bounds_;
+  std::vector<uint64_t> counts_;
+  double sum_ = 0;
+  uint64_t count_ = 0;
+};
+
+class Metrics {
+ public:
+  Metrics();
+  void RequestFinished(const std::string& code, const std::string& method);
+  void QueueTime(double seconds) { queue_seconds_.Observe(seconds); }
+  void RequestCompute(double seconds) { compute_seconds_.Observe(seconds); }
+  void BatchStep(int rows, double seconds);
+  void SamplesDone(int n) { samples_total_ += n; }
+  void SetQueueDepth(int n) { queue_depth_ = n; }
+  void SetActiveRows(int n) { active_rows_ = n; }
+  std::string Render() const;
+
+ private:
+  mutable std::mutex mu_;
+  std::map<std::pair<std::string, std::string>, uint64_t> requests_;
+  Histogram queue_seconds_, compute_seconds_, step_seconds_, batch_rows_;
+  std::atomic<uint64_t> samples_total_{0}, steps_total_{0}, sample_steps_total_{0};
+  std::atomic<int> queue_depth_{0}, active_rows_{0};
+};
+
+}  // namespace equidiff::server

@@ -1,0 +1,62 @@
+#include "response_builder.h"
+
+#include "equidiff/stats.h"
+
+namespace equidiff::server {
+namespace {
+
+void SetTrajectory(const std::vector<Point>& pts, v1::Trajectory* t) {
+  for (const Point& p : pts) {
+    auto* q = t->add_points();
+    q->set_x(p.x);
+    q->set_y(p.y);
+  }
+}
+
+}  // namespace
+
+void BuildResponse(const Work& w, double dt, const std::string& model_version, v1::PredictResponse* out) {
+  for (size_t i = 0; i < w.request.targets.size(); ++i) {
+    const PreparedTarget& target = w.request.targets[i];
+    auto* tp = out->add_targets();
+    tp->set_id(target.id);
+    tp->set_num_neighbours(static_cast<int>(target.scene.neighbours.size()));
+    for (const StepStats& s : ComputeStepStats(w.samples[i], target.heading, dt)) {
+      auto* st = tp->add_steps();
+      st->set_t(s.t);
+      st->mutable_mean()->set_x(s.mean.x);
+      st->mutable_mean()->set_y(s.mean.y);
+      st->set_cov_xx(s.cov_xx);
+      st->set_cov_xy(s.cov_xy);
+      st->set_cov_yy(s.cov_yy);
+      st->mutable_ellipse95()->set_semi_major(s.semi_major);
+      st->mutable_ellipse95()->set_semi_minor(s.semi_minor);
+      st->mutable_ellipse95()->set_angle(s.angle);
+      st->set_along_track_std(s.along_std);
+      st->set_cross_track_std(s.cross_std);
+      st->set_distance_p50(s.p50);
+      st->set_distance_p90(s.p90);
+      st->set_distance_p99(s.p99);
+    }
+    if (w.request.return_samples)
+      for (const auto& smp : w.samples[i]) SetTrajectory(smp, tp->add_samples());
+  }
+  auto* t = out->mutable_timings();
+  t->set_queue_ms(w.queue_ms);
+  t->set_context_ms(w.context_ms);
+  t->set_diffusion_ms(w.diffusion_ms);
+  t->set_total_ms(std::chrono::duration<double, std::milli>(Clock::now() - w.accepted).count());
+  out->set_model_version(model_version);
+}
+
+void BuildSnapshot(const Work& w, int iteration, int next_k, const Work::States& states, v1::Snapshot* out) {
+  out->set_iteration(iteration);
+  out->set_diffusion_step(next_k);
+  for (size_t i = 0; i < states.size(); ++i) {
+    auto* ts = out->add_targets();
+    ts->set_id(w.request.targets[i].id);
+    for (const auto& smp : states[i]) SetTrajectory(smp, ts->add_samples());
+  }
+}
+
+}  // namespace equidiff::server

@@ -1,0 +1,180 @@
+#include "service.h"
+
+#include <deque>
+#include <mutex>
+
+#include "nlohmann/json.hpp"
+#include "response_builder.h"
+#include "spdlog/spdlog.h"
+
+namespace equidiff::server {
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+namespace {
+
+std::string CodeName(const absl::Status& s) { return absl::StatusCodeToString(s.code()); }
+
+class PredictReactor final : public grpc::ServerUnaryReactor {
+ public:
+  void OnCancel() override {
+    if (work) work->cancelled = true;
+  }
+  void OnDone() override { delete this; }
+  std::shared_ptr<Work> work;
+};
+
+// Serialises writes: gRPC allows one outstanding write per stream.
+class StreamReactor final : public grpc::ServerWriteReactor<v1::PredictStreamResponse> {
+ public:
+  void Push(v1::PredictStreamResponse msg) {
+    std::lock_guard<std::mutex> l(mu_);
+    if (broken_) return;
+    pending_.push_back(std::move(msg));
+    if (!writing_) Next();
+  }
+  void Close(const grpc::Status& s) {
+    std::lock_guard<std::mutex> l(mu_);
+    finish_ = s;
+    closing_ = true;
+    if (!writing_) Next();
+  }
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::mutex> l(mu_);
+    writing_ = false;
+    if (!ok) {  // the client went away: stop writing, let the scheduler drop the rows
+      broken_ = true;
+      pending_.clear();
+      if (work) work->cancelled = true;
+    }
+    Next();
+  }
+  void OnCancel() override {
+    if (work) work->cancelled = true;
+  }
+  void OnDone() override { delete this; }
+  std::shared_ptr<Work> work;
+
+ private:
+  void Next() {  // mu_ held
+    if (!pending_.empty()) {
+      current_ = std::move(pending_.front());
+      pending_.pop_front();
+      writing_ = true;
+      StartWrite(&current_);
+    } else if (closing_ && !finished_) {
+      finished_ = true;
+      Finish(finish_);
+    }
+  }
+  std::mutex mu_;
+  std::deque<v1::PredictStreamResponse> pending_;
+  v1::PredictStreamResponse current_;
+  bool writing_ = false, closing_ = false, finished_ = false, broken_ = false;
+  grpc::Status finish_;
+};
+
+}  // namespace
+
+EquiDiffService::EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info)
+    : engine_(engine), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)) {}
+
+absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackServerContext* ctx,
+                                                                const v1::PredictRequest& request) {
+  if (!serving_) return absl::UnavailableError("server is not serving (starting or shutting down)");
+  auto prepared = ParseRequest(request, engine_.config(), info_.limits);
+  if (!prepared.ok()) return prepared.status();
+  auto work = std::make_shared<Work>();
+  work->request = std::move(*prepared);
+  const auto deadline = ctx->deadline();
+  if (deadline < std::chrono::system_clock::time_point::max() - std::chrono::hours(24 * 365))
+    work->deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(deadline - std::chrono::system_clock::now());
+  return work;
+}
+
+grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* ctx, const v1::PredictRequest* request,
+                                                   v1::PredictResponse* response) {
+  auto* reactor = new PredictReactor();
+  auto work = MakeWork(ctx, *request);
+  if (!work.ok()) {
+    metrics_->RequestFinished(CodeName(work.status()), "Predict");
+    spdlog::debug("Predict rejected: {}", work.status().ToString());
+    reactor->Finish(ToGrpc(work.status()));
+    return reactor;
+  }
+  reactor->work = *work;
+  const double dt = engine_.config().dt;
+  (*work)->on_done = [this, reactor, response, dt](const absl::Status& status, Work& w) {
+    if (status.ok()) BuildResponse(w, dt, info_.model_version, response);
+    metrics_->RequestFinished(CodeName(status), "Predict");
+    spdlog::debug("Predict {} targets x {} samples: {} (queue {:.1f} ms, diffusion {:.1f} ms)", w.request.targets.size(),
+                  w.request.samples, CodeName(status), w.queue_ms, w.diffusion_ms);
+    reactor->Finish(ToGrpc(status));
+  };
+  if (auto s = scheduler_->Submit(*work); !s.ok()) {
+    (*work)->on_done = nullptr;
+    metrics_->RequestFinished(CodeName(s), "Predict");
+    reactor->Finish(ToGrpc(s));
+  }
+  return reactor;
+}
+
+grpc::ServerWriteReactor<v1::PredictStreamResponse>* EquiDiffService::PredictStream(grpc::CallbackServerContext* ctx,
+                                                                                    const v1::PredictRequest* request) {
+  auto* reactor = new StreamReactor();
+  auto work = MakeWork(ctx, *request);
+  if (!work.ok()) {
+    metrics_->RequestFinished(CodeName(work.status()), "PredictStream");
+    reactor->Close(ToGrpc(work.status()));
+    return reactor;
+  }
+  reactor->work = *work;
+  const double dt = engine_.config().dt;
+  (*work)->on_snapshot = [reactor](const Work& w, int iteration, int next_k, const Work::States& states) {
+    v1::PredictStreamResponse msg;
+    BuildSnapshot(w, iteration, next_k, states, msg.mutable_snapshot());
+    reactor->Push(std::move(msg));
+  };
+  (*work)->on_done = [this, reactor, dt](const absl::Status& status, Work& w) {
+    if (status.ok()) {
+      v1::PredictStreamResponse msg;
+      BuildResponse(w, dt, info_.model_version, msg.mutable_result());
+      reactor->Push(std::move(msg));
+    }
+    metrics_->RequestFinished(CodeName(status), "PredictStream");
+    reactor->Close(ToGrpc(status));
+  };
+  if (auto s = scheduler_->Submit(*work); !s.ok()) {
+    (*work)->on_done = nullptr;
+    metrics_->RequestFinished(CodeName(s), "PredictStream");
+    reactor->Close(ToGrpc(s));
+  }
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerContext* ctx, const v1::GetModelInfoRequest*,
+                                                        v1::ModelInfo* response) {
+  auto* reactor = ctx->DefaultReactor();
+  const auto& meta = engine_.metadata();
+  auto get = [&](const char* key) {
+    auto it = meta.find(key);
+    return it == meta.end() ? std::string() : it->second;
+  };
+  response->set_model_version(info_.model_version);
+  response->set_config_json(get("config"));
+  response->set_weights_sha256(info_.weights_sha256);
+  nlohmann::json training = nlohmann::json::object();
+  for (const char* k : {"training_data", "training_steps", "training_wall_minutes", "git_commit"})
+    if (!get(k).empty()) training[k] = get(k);
+  response->set_training_summary(training.dump());
+  response->set_evaluation_summary(get("evaluation_summary"));
+  response->set_max_samples(info_.limits.max_samples);
+  response->set_max_agents(info_.limits.max_agents);
+  metrics_->RequestFinished("OK", "GetModelInfo");
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
+}
+
+}  // namespace equidiff::server

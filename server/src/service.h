@@ -1,0 +1,49 @@
+// The gRPC service (callback API). Handlers validate, build a Work and hand it to the
+// scheduler; they never compute. Replies are sent from the scheduler's thread when the work
+// finishes. Cancellation by the client sets the work's flag, checked between steps.
+#pragma once
+
+#include <atomic>
+#include <string>
+
+#include "equidiff/engine.h"
+#include "equidiff/v1/equidiff.grpc.pb.h"
+#include "metrics.h"
+#include "request_parser.h"
+#include "scheduler.h"
+
+namespace equidiff::server {
+
+struct ServiceInfo {
+  std::string model_version;
+  std::string weights_sha256;
+  Limits limits;
+};
+
+class EquiDiffService final : public v1::EquiDiff::CallbackService {
+ public:
+  EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
+  // While false every call gets UNAVAILABLE (not ready / draining).
+  void SetServing(bool serving) { serving_ = serving; }
+
+  grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const v1::PredictRequest* request,
+                                    v1::PredictResponse* response) override;
+  grpc::ServerWriteReactor<v1::PredictStreamResponse>* PredictStream(grpc::CallbackServerContext* ctx,
+                                                                     const v1::PredictRequest* request) override;
+  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* ctx, const v1::GetModelInfoRequest* request,
+                                         v1::ModelInfo* response) override;
+
+ private:
+  // Validation and deadline shared by both prediction methods.
+  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const v1::PredictRequest& request);
+
+  const Engine& engine_;
+  Scheduler* scheduler_;
+  Metrics* metrics_;
+  const ServiceInfo info_;
+  std::atomic<bool> serving_{false};
+};
+
+grpc::Status ToGrpc(const absl::Status& s);
+
+}  // namespace equidiff::server

@@ -1,0 +1,375 @@
+// The real gRPC server on a loopback port with real weights (the parity fixture's model:
+// small, so the suite stays fast under ASan): results equal the offline engine, batching
+// never changes them, every bad input gets its status and a message naming the field, and
+// queue limits, deadlines, cancellation, shutdown, health and streaming behave.
+#include <atomic>
+#include <future>
+#include <thread>
+
+#include "support/test_scenes.h"  // Eigen first: httplib.h defines macros that clash with its BLAS path
+#include "equidiff/stats.h"
+#include "equidiff/v1/equidiff.grpc.pb.h"
+#include "gmock/gmock.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "httplib.h"
+#include "inference_server.h"
+
+namespace equidiff::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string Weights() { return testing::FixtureDir() + "/parity_weights.safetensors"; }
+
+std::unique_ptr<InferenceServer> StartServer(ServerOptions o = {}) {
+  o.address = "127.0.0.1:0";
+  if (o.metrics_address.empty()) o.metrics_address = "127.0.0.1:0";
+  auto s = InferenceServer::Start(Weights(), o);
+  EXPECT_TRUE(s.ok()) << s.status();
+  return s.ok() ? std::move(*s) : nullptr;
+}
+
+std::unique_ptr<v1::EquiDiff::Stub> Stub(int port) {
+  return v1::EquiDiff::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+}
+
+// A scene as a request: agent "t" is the target, "n0".. its neighbours.
+v1::PredictRequest RequestFor(const Scene& s, int samples, uint64_t seed, SamplerSpec sampler) {
+  v1::PredictRequest r;
+  auto add = [&](const std::string& id, const std::vector<Point>& pts) {
+    auto* a = r.add_agents();
+    a->set_id(id);
+    for (Point p : pts) {
+      auto* q = a->add_history();
+      q->set_x(p.x);
+      q->set_y(p.y);
+    }
+  };
+  add("t", s.target);
+  for (size_t j = 0; j < s.neighbours.size(); ++j) add("n" + std::to_string(j), s.neighbours[j]);
+  r.add_target_ids("t");
+  r.set_samples_per_target(samples);
+  r.set_seed(seed);
+  r.set_sampler(sampler.kind == SamplerKind::kDdim ? v1::SAMPLER_DDIM : v1::SAMPLER_DDPM);
+  r.set_ddim_steps(sampler.ddim_steps);
+  r.set_return_samples(true);
+  return r;
+}
+
+// The offline engine's answer for the same request (neighbours chosen the same way).
+JobResult Offline(const Engine& engine, const Scene& s, int samples, uint64_t seed, SamplerSpec sampler) {
+  Scene scene = s;
+  scene.neighbours = SelectNeighbours(s.target, s.neighbours, engine.config());
+  auto r = engine.Run({{scene, samples, seed, sampler}});
+  EXPECT_TRUE(r.ok());
+  return (*r)[0];
+}
+
+void ExpectSame(const v1::TargetPrediction& got, const JobResult& want) {
+  ASSERT_EQ(got.samples_size(), static_cast<int>(want.samples.size()));
+  for (int i = 0; i < got.samples_size(); ++i)
+    for (int t = 0; t < got.samples(i).points_size(); ++t) {
+      ASSERT_EQ(got.samples(i).points(t).x(), want.samples[i][t].x) << "sample " << i << " step " << t;
+      ASSERT_EQ(got.samples(i).points(t).y(), want.samples[i][t].y);
+    }
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    server_ = StartServer();
+    ASSERT_NE(server_, nullptr);
+    stub_ = Stub(server_->port());
+  }
+  std::unique_ptr<InferenceServer> server_;
+  std::unique_ptr<v1::EquiDiff::Stub> stub_;
+};
+
+TEST_F(ServerTest, PredictEqualsOfflineEngineAndStatsAreConsistent) {
+  std::mt19937 gen(11);
+  Scene s = testing::RandomScene(gen, 4, {1200, -300});
+  for (SamplerSpec sampler : {SamplerSpec{SamplerKind::kDdim, 10}, SamplerSpec{}}) {
+    v1::PredictResponse resp;
+    grpc::ClientContext ctx;
+    auto status = stub_->Predict(&ctx, RequestFor(s, 6, 9, sampler), &resp);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    ASSERT_EQ(resp.targets_size(), 1);
+    const auto& t = resp.targets(0);
+    EXPECT_EQ(t.id(), "t");
+    EXPECT_EQ(t.num_neighbours(), 4);
+    JobResult want = Offline(server_->engine(), s, 6, 9, sampler);
+    ExpectSame(t, want);
+    ASSERT_EQ(t.steps_size(), 25);
+    auto stats = ComputeStepStats(want.samples, HeadingOf(s.target), 0.2);
+    EXPECT_DOUBLE_EQ(t.steps(24).mean().x(), stats[24].mean.x);
+    EXPECT_DOUBLE_EQ(t.steps(24).ellipse95().semi_major(), stats[24].semi_major);
+    EXPECT_NEAR(t.steps(24).t(), 5.0, 1e-12);
+    EXPECT_GE(t.steps(24).distance_p90(), t.steps(24).distance_p50());
+    EXPECT_THAT(resp.model_version(), HasSubstr("equidiff-"));
+    EXPECT_GT(resp.timings().diffusion_ms(), 0);
+  }
+}
+
+TEST_F(ServerTest, SixtyFourConcurrentClientsEachGetTheirSoloResult) {
+  std::mt19937 gen(5);
+  struct Call {
+    Scene scene;
+    int samples;
+    uint64_t seed;
+    SamplerSpec sampler;
+  };
+  std::vector<Call> calls;
+  for (int i = 0; i < 64; ++i)
+    calls.push_back({testing::RandomScene(gen, i % 7, {50.0 * i, 0}), 1 + i % 12, 100u + i,
+                     i % 3 == 0 ? SamplerSpec{} : SamplerSpec{SamplerKind::kDdim, 5 + i % 20}});
+  std::vector<std::future<std::pair<grpc::Status, v1::PredictResponse>>> results;
+  for (const Call& c : calls)
+    results.push_back(std::async(std::launch::async, [&, c] {
+      auto stub = Stub(server_->port());
+      grpc::ClientContext ctx;
+      v1::PredictResponse resp;
+      auto st = stub->Predict(&ctx, RequestFor(c.scene, c.samples, c.seed, c.sampler), &resp);
+      return std::make_pair(st, resp);
+    }));
+  for (size_t i = 0; i < calls.size(); ++i) {
+    auto [st, resp] = results[i].get();
+    ASSERT_TRUE(st.ok()) << "call " << i << ": " << st.error_message();
+    ExpectSame(resp.targets(0), Offline(server_->engine(), calls[i].scene, calls[i].samples, calls[i].seed, calls[i].sampler));
+  }
+}
+
+TEST_F(ServerTest, BadInputsGetInvalidArgumentNamingTheField) {
+  std::mt19937 gen(2);
+  const v1::PredictRequest good = RequestFor(testing::RandomScene(gen, 2), 3, 1, {SamplerKind::kDdim, 5});
+  struct Case {
+    std::string name, want;
+    std::function<void(v1::PredictRequest&)> mutate;
+  };
+  std::vector<Case> cases = {
+      {"no agents", "agents: the request has no agents", [](auto& r) { r.clear_agents(); }},
+      {"short history", "target 't' has 14 points, a target needs 15",
+       [](auto& r) { r.mutable_agents(0)->mutable_history()->RemoveLast(); }},
+      {"NaN", "agents[1].history[3] is not finite", [](auto& r) { r.mutable_agents(1)->mutable_history(3)->set_x(NAN); }},
+      {"Inf", "agents[0].history[0] is not finite", [](auto& r) { r.mutable_agents(0)->mutable_history(0)->set_y(INFINITY); }},
+      {"duplicate id", "agents[2].id 'n0' duplicates agents[1].id", [](auto& r) { r.mutable_agents(2)->set_id("n0"); }},
+      {"empty id", "agents[1].id is empty", [](auto& r) { r.mutable_agents(1)->set_id(""); }},
+      {"unknown target", "target_ids[0] 'zz' is not the id of any agent", [](auto& r) { r.set_target_ids(0, "zz"); }},
+      {"target twice", "target_ids[1] 't' is listed twice", [](auto& r) { r.add_target_ids("t"); }},
+      {"too many samples", "samples_per_target: 101 is outside 0 .. 100", [](auto& r) { r.set_samples_per_target(101); }},
+      {"negative samples", "samples_per_target: -1", [](auto& r) { r.set_samples_per_target(-1); }},
+      {"unknown sampler", "sampler: unknown value 7", [](auto& r) { r.set_sampler(static_cast<v1::Sampler>(7)); }},
+      {"ddim steps", "ddim_steps: 500 is outside 2 .. 200", [](auto& r) { r.set_ddim_steps(500); }},
+      {"not 5 Hz", "agents[0].timestamps[1] is 0.1 s after the previous one; the model needs 5 Hz",
+       [](auto& r) {
+         for (int k = 0; k < 15; ++k) r.mutable_agents(0)->add_timestamps(0.1 * k);
+       }},
+      {"timestamp count", "agents[0].timestamps has 2 entries but history has 15",
+       [](auto& r) { r.mutable_agents(0)->add_timestamps(0); r.mutable_agents(0)->add_timestamps(0.2); }},
+      {"too many agents", "agents: 257 agents, at most 256 allowed",
+       [](auto& r) {
+         for (int i = 0; i < 254; ++i) *r.add_agents() = r.agents(1), r.mutable_agents(r.agents_size() - 1)->set_id("x" + std::to_string(i));
+       }},
+      {"no full history", "no agent has the 15-point history",
+       [](auto& r) {
+         r.clear_target_ids();
+         for (auto& a : *r.mutable_agents())
+           while (a.history_size() > 14) a.mutable_history()->RemoveLast();
+       }},
+  };
+  for (const auto& c : cases) {
+    v1::PredictRequest r = good;
+    c.mutate(r);
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    auto st = stub_->Predict(&ctx, r, &resp);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.name;
+    EXPECT_THAT(st.error_message(), HasSubstr(c.want)) << c.name;
+  }
+  // Timestamps at 5 Hz ending together are fine.
+  v1::PredictRequest ok = good;
+  for (int k = 0; k < 15; ++k) ok.mutable_agents(0)->add_timestamps(10 + 0.2 * k);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  EXPECT_TRUE(stub_->Predict(&ctx, ok, &resp).ok());
+}
+
+TEST(ServerLimitsTest, OversizedMessageIsRejected) {
+  ServerOptions o;
+  o.max_message_bytes = 16 << 10;
+  auto server = StartServer(o);
+  std::mt19937 gen(2);
+  v1::PredictRequest r = RequestFor(testing::RandomScene(gen, 2), 3, 1, {SamplerKind::kDdim, 5});
+  for (int i = 0; i < 200; ++i) *r.add_agents() = r.agents(1), r.mutable_agents(r.agents_size() - 1)->set_id(std::string(80, 'a' + i % 26) + std::to_string(i));
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  auto st = Stub(server->port())->Predict(&ctx, r, &resp);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
+}
+
+TEST(ServerLimitsTest, QueueFullIsResourceExhaustedAtOnce) {
+  ServerOptions o;
+  o.scheduler.max_queue_size = 1;
+  o.scheduler.max_batch_rows = 1;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  std::mt19937 gen(2);
+  const auto req = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // 400 x 200 steps, 1 row at a time
+  std::vector<std::future<grpc::Status>> calls;
+  for (int i = 0; i < 6; ++i)
+    calls.push_back(std::async(std::launch::async, [&] {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+      v1::PredictResponse resp;
+      return Stub(server->port())->Predict(&ctx, req, &resp);
+    }));
+  int exhausted = 0;
+  for (auto& c : calls) {
+    auto st = c.get();
+    if (st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+      ++exhausted;
+      EXPECT_THAT(st.error_message(), HasSubstr("queue full"));
+    }
+  }
+  EXPECT_GE(exhausted, 4);  // one running, at most one queued
+}
+
+TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 1;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  auto stub = Stub(server->port());
+  std::mt19937 gen(4);
+  const auto slow = RequestFor(testing::RandomScene(gen, 2), 1000, 1, {});
+  auto first = std::async(std::launch::async, [&] {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+    v1::PredictResponse resp;
+    const auto t0 = std::chrono::steady_clock::now();
+    auto st = stub->Predict(&ctx, slow, &resp);
+    return std::make_pair(st, std::chrono::steady_clock::now() - t0);
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  grpc::ClientContext ctx;  // queued behind the first, expires there
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
+  v1::PredictResponse resp;
+  auto queued = stub->Predict(&ctx, slow, &resp);
+  EXPECT_EQ(queued.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  auto [st, took] = first.get();
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_LT(took, std::chrono::seconds(2));
+  // The server freed the rows: a small request now runs at once.
+  grpc::ClientContext ctx2;
+  ctx2.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  EXPECT_TRUE(stub->Predict(&ctx2, RequestFor(testing::RandomScene(gen, 1), 2, 1, {SamplerKind::kDdim, 5}), &resp).ok());
+  const std::string want = "code=\"DEADLINE_EXCEEDED\"} 2";
+  for (int i = 0; i < 100 && server->metrics().Render().find(want) == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_THAT(server->metrics().Render(), HasSubstr(want));
+}
+
+TEST_F(ServerTest, ClientCancelStopsTheRequest) {
+  std::mt19937 gen(4);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    ctx.TryCancel();
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  auto st = stub_->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 100, 1, {}), &resp);
+  canceller.join();
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
+  // The server noticed and recorded the cancellation.
+  for (int i = 0; i < 100 && server_->metrics().Render().find("code=\"CANCELLED\"") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_THAT(server_->metrics().Render(), HasSubstr("code=\"CANCELLED\"} 1"));
+}
+
+TEST_F(ServerTest, StreamingSnapshotsArriveInOrderThenTheResult) {
+  std::mt19937 gen(8);
+  Scene s = testing::RandomScene(gen, 3);
+  auto req = RequestFor(s, 4, 3, {SamplerKind::kDdim, 50});
+  req.set_snapshot_every(10);
+  grpc::ClientContext ctx;
+  auto reader = stub_->PredictStream(&ctx, req);
+  v1::PredictStreamResponse msg;
+  std::vector<int> iterations;
+  bool got_result = false;
+  while (reader->Read(&msg)) {
+    ASSERT_FALSE(got_result) << "nothing may follow the result";
+    if (msg.has_snapshot()) {
+      iterations.push_back(msg.snapshot().iteration());
+      ASSERT_EQ(msg.snapshot().targets(0).samples_size(), 4);
+    } else {
+      got_result = true;
+      ExpectSame(msg.result().targets(0), Offline(server_->engine(), s, 4, 3, {SamplerKind::kDdim, 50}));
+    }
+  }
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_TRUE(got_result);
+  EXPECT_EQ(iterations, (std::vector<int>{10, 20, 30, 40}));
+}
+
+TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
+  grpc::ClientContext ctx;
+  v1::ModelInfo info;
+  ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &info).ok());
+  EXPECT_EQ(info.weights_sha256().size(), 64u);
+  EXPECT_THAT(info.config_json(), HasSubstr("\"channels\": 32"));
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext hctx;
+  grpc::health::v1::HealthCheckResponse h;
+  ASSERT_TRUE(health->Check(&hctx, {}, &h).ok());
+  EXPECT_EQ(h.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  auto res = http.Get("/metrics");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_THAT(res->body, HasSubstr("equidiff_requests_total{method=\"GetModelInfo\",code=\"OK\"} 1"));
+  EXPECT_THAT(res->body, HasSubstr("equidiff_queue_depth 0"));
+}
+
+TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 8;
+  auto server = StartServer(o);
+  const int port = server->port();
+  std::mt19937 gen(6);
+  const auto req = RequestFor(testing::RandomScene(gen, 2), 16, 1, {});
+  auto busy = std::async(std::launch::async, [&] {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, req, &resp);
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  auto stopping = std::async(std::launch::async, [&] { server->Shutdown(std::chrono::seconds(20)); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  grpc::ClientContext hctx;
+  grpc::health::v1::HealthCheckResponse h;
+  auto hs = health->Check(&hctx, {}, &h);
+  if (hs.ok()) EXPECT_EQ(h.status(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  auto late = Stub(port)->Predict(&ctx, req, &resp);
+  EXPECT_EQ(late.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_TRUE(busy.get().ok());  // the running request was allowed to finish
+  stopping.get();
+}
+
+TEST(ServerStartTest, RefusesBadWeights) {
+  ServerOptions o;
+  o.address = "127.0.0.1:0";
+  auto s = InferenceServer::Start("/nonexistent/w.safetensors", o);
+  EXPECT_FALSE(s.ok());
+  EXPECT_THAT(std::string(s.status().message()), HasSubstr("cannot open"));
+}
+
+}  // namespace
+}  // namespace equidiff::server
