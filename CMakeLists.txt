@@ -34,6 +34,7 @@ find_package(spdlog REQUIRED)
 
 add_subdirectory(model)
 add_subdirectory(data)
+add_subdirectory(eval)
 add_subdirectory(proto)
 add_subdirectory(server)
 if(EQUIDIFF_BUILD_TESTS)

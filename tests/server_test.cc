@@ -270,12 +270,16 @@ TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
   EXPECT_THAT(server->metrics().Render(), HasSubstr(want));
 }
 
-TEST_F(ServerTest, ClientCancelStopsTheRequest) {
+TEST(ServerCancelTest, ClientCancelStopsTheRequest) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 1;  // 100 samples then take 100 x 200 steps, far longer than 30 ms
+  auto server_ = StartServer(o);
+  auto stub_ = Stub(server_->port());
   std::mt19937 gen(4);
   grpc::ClientContext ctx;
   v1::PredictResponse resp;
   std::thread canceller([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
     ctx.TryCancel();
   });
   const auto t0 = std::chrono::steady_clock::now();

@@ -62,7 +62,8 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
   }
   for (size_t j = 0; j < jobs.size(); ++j)
     for (int i = 0; i < jobs[j].num_samples; ++i)
-      pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i), nullptr,
+      pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i),
+                         jobs[j].rotate_noise ? &jobs[j].noise_rotation : nullptr,
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
 
   DiffusionBatch batch(params_, max_rows);

@@ -71,6 +71,9 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
     s->metrics_port_ = port == 0 ? s->http_->bind_to_any_port(hp[0]) : (s->http_->bind_to_port(hp[0], port) ? port : -1);
     if (s->metrics_port_ <= 0) return absl::UnavailableError(absl::StrCat("cannot listen on ", options.metrics_address));
     s->http_thread_ = std::thread([h = s->http_.get()] { h->listen_after_bind(); });
+    // stop() is a no-op until the listen loop runs, so wait for it: otherwise a shutdown
+    // right after start would leave the thread in accept() forever.
+    for (int i = 0; i < 2000 && !s->http_->is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   spdlog::info("serving {} on port {} (model {}, {} compute threads, max {} rows per batch)", weights_path, s->port_,
                info.model_version, options.scheduler.compute_threads, options.scheduler.max_batch_rows);

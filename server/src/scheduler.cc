@@ -10,6 +10,15 @@ namespace {
 
 double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
 
+// gRPC cancels a call when its deadline passes, and our copy of the deadline (converted from
+// the system clock) can lag the real one by a little: a cancellation this close to the
+// deadline is reported as the deadline.
+constexpr auto kDeadlineSlack = std::chrono::milliseconds(20);
+
+bool Expired(const Work& w, Clock::time_point now) {
+  return w.deadline && (now > *w.deadline || (w.cancelled && now > *w.deadline - kDeadlineSlack));
+}
+
 }  // namespace
 
 Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* metrics)
@@ -138,7 +147,7 @@ void Scheduler::Loop(int thread_index) {
         // Queued requests that were cancelled or expired leave the queue at once.
         const auto now = Clock::now();
         for (auto it = queue_.begin(); it != queue_.end();) {
-          if ((*it)->cancelled || ((*it)->deadline && now > *(*it)->deadline)) {
+          if ((*it)->cancelled || Expired(**it, now)) {
             fresh.push_back(std::move(*it));
             it = queue_.erase(it);
           } else {
@@ -165,7 +174,7 @@ void Scheduler::Loop(int thread_index) {
     const auto now = Clock::now();
     for (auto& w : fresh) {
       // Deadline first: an expired call is also cancelled by gRPC, and the deadline is the cause.
-      if (w->deadline && now > *w->deadline) {
+      if (Expired(*w, now)) {
         Finish(*w, batch, absl::DeadlineExceededError("deadline passed while queued"));
         continue;
       }
@@ -207,7 +216,7 @@ void Scheduler::Loop(int thread_index) {
       bool finished = false;
       if (w.rows_done == w.total_rows()) {
         finished = true;
-      } else if (w.deadline && after > *w.deadline) {
+      } else if (Expired(w, after)) {
         status = absl::DeadlineExceededError("deadline passed during diffusion");
         finished = true;
       } else if (w.cancelled) {

@@ -26,6 +26,10 @@ struct SampleJob {
   int num_samples = 20;
   uint64_t seed = 0;  // sample i draws from the stream (seed, i)
   SamplerSpec sampler;
+  // Rotation applied to every noise draw (z -> z R), for the rotated evaluation: a scene
+  // rotated by R with its noise rotated by R must give exactly the rotated samples.
+  bool rotate_noise = false;
+  Eigen::Matrix2f noise_rotation = Eigen::Matrix2f::Identity();
 };
 
 struct JobResult {

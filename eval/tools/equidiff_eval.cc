@@ -1,0 +1,155 @@
+// equidiff_eval: evaluates a weights file on a dataset file with the C++ engine (the code path
+// the server runs): every metric of DATA.md for EquiDiff and the two constant-velocity
+// baselines on the same samples; --rotate turns every scene (and its noise) by a random angle
+// about the target. Writes JSON and a markdown table; shows progress.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_format.h"
+#include "equidiff/data/dataset_io.h"
+#include "equidiff/engine.h"
+#include "equidiff/eval/metrics.h"
+
+ABSL_FLAG(std::string, weights, "", "weights file");
+ABSL_FLAG(std::string, data, "", "dataset file (build_dataset output)");
+ABSL_FLAG(int, max_scenes, 1000, "evaluate this many scenes, evenly spread over the file (0 = all)");
+ABSL_FLAG(int, samples, 20, "samples per scene");
+ABSL_FLAG(std::string, sampler, "ddpm", "ddpm or ddim");
+ABSL_FLAG(int, ddim_steps, 20, "DDIM steps");
+ABSL_FLAG(uint64_t, seed, 1, "scene i uses noise streams (seed + i, sample)");
+ABSL_FLAG(bool, rotate, false, "rotate every scene and its noise by a random angle about the target");
+ABSL_FLAG(int, threads, 2, "engine threads");
+ABSL_FLAG(std::string, json, "", "write the results as JSON here");
+ABSL_FLAG(std::string, name, "", "label for the markdown row");
+
+using namespace equidiff;
+
+static Point RotateAbout(Point p, Point c, double a) {
+  const double dx = p.x - c.x, dy = p.y - c.y;
+  return {c.x + dx * std::cos(a) - dy * std::sin(a), c.y + dx * std::sin(a) + dy * std::cos(a)};
+}
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("equidiff_eval --weights W --data D [--rotate] [--json out.json]");
+  absl::ParseCommandLine(argc, argv);
+  auto engine = Engine::Load(absl::GetFlag(FLAGS_weights));
+  if (!engine.ok()) {
+    std::fprintf(stderr, "%s\n", engine.status().ToString().c_str());
+    return 1;
+  }
+  const ModelConfig& cfg = (*engine)->config();
+  auto ds = data::ReadDataset(absl::GetFlag(FLAGS_data), cfg);
+  if (!ds.ok()) {
+    std::fprintf(stderr, "%s\n", ds.status().ToString().c_str());
+    return 1;
+  }
+  std::vector<data::Sample>& all = ds->samples;
+  const int max_scenes = absl::GetFlag(FLAGS_max_scenes);
+  std::vector<size_t> pick;
+  const size_t n = max_scenes > 0 ? std::min<size_t>(max_scenes, all.size()) : all.size();
+  for (size_t i = 0; i < n; ++i) pick.push_back(i * all.size() / n);
+
+  SamplerSpec sampler{absl::GetFlag(FLAGS_sampler) == "ddim" ? SamplerKind::kDdim : SamplerKind::kDdpm,
+                      absl::GetFlag(FLAGS_ddim_steps)};
+  std::mt19937_64 angles(absl::GetFlag(FLAGS_seed) * 7919 + 1);
+  std::uniform_real_distribution<double> uni(-M_PI, M_PI);
+  std::vector<SampleJob> jobs(n);
+  std::vector<std::vector<Point>> truth(n);
+  std::vector<double> angle(n, 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    data::Sample& s = all[pick[i]];
+    SampleJob& j = jobs[i];
+    j.scene = s.scene;
+    truth[i] = s.future;
+    j.num_samples = absl::GetFlag(FLAGS_samples);
+    j.seed = absl::GetFlag(FLAGS_seed) + i;
+    j.sampler = sampler;
+    if (absl::GetFlag(FLAGS_rotate)) {
+      const double a = angle[i] = uni(angles);
+      const Point c = s.scene.target.back();
+      for (auto& p : j.scene.target) p = RotateAbout(p, c, a);
+      for (auto& nb : j.scene.neighbours)
+        for (auto& p : nb) p = RotateAbout(p, c, a);
+      for (auto& p : truth[i]) p = RotateAbout(p, c, a);
+      j.rotate_noise = true;
+      j.noise_rotation << std::cos(a), std::sin(a), -std::sin(a), std::cos(a);  // v -> v R
+    }
+  }
+
+  // Run in chunks across threads, with progress.
+  std::vector<JobResult> results(n);
+  const int threads = std::max(1, absl::GetFlag(FLAGS_threads));
+  const size_t chunk = 16;
+  std::atomic<size_t> next{0}, done{0};
+  const auto t0 = std::chrono::steady_clock::now();
+  std::atomic<bool> failed{false};
+  auto worker = [&] {
+    while (true) {
+      const size_t a = next.fetch_add(chunk);
+      if (a >= n) return;
+      const size_t b = std::min(n, a + chunk);
+      std::vector<SampleJob> part(jobs.begin() + a, jobs.begin() + b);
+      auto r = (*engine)->Run(part, 320);
+      if (!r.ok()) {
+        std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+        failed = true;
+        return;
+      }
+      for (size_t k = a; k < b; ++k) results[k] = std::move((*r)[k - a]);
+      const size_t d = done += b - a;
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      std::fprintf(stderr, "\r%zu / %zu scenes, %.1f s, ETA %.0f s   ", d, n, sec, sec / d * (n - d));
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  std::fprintf(stderr, "\n");
+  if (failed) return 1;
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  eval::SampleMetrics model;
+  eval::PointMetrics cv_last, cv_1s;
+  for (size_t i = 0; i < n; ++i) {
+    model.Add(results[i].samples, truth[i]);
+    cv_last.Add(eval::ConstantVelocity(jobs[i].scene.target, 1, cfg.future_len), truth[i]);
+    cv_1s.Add(eval::ConstantVelocity(jobs[i].scene.target, 5, cfg.future_len), truth[i]);
+  }
+  nlohmann::json out = {{"weights", absl::GetFlag(FLAGS_weights)},
+                        {"data", absl::GetFlag(FLAGS_data)},
+                        {"scenes", n},
+                        {"samples_per_scene", absl::GetFlag(FLAGS_samples)},
+                        {"sampler", absl::GetFlag(FLAGS_sampler) == "ddim" ? absl::StrFormat("ddim-%d", sampler.ddim_steps) : "ddpm-200"},
+                        {"rotated", absl::GetFlag(FLAGS_rotate)},
+                        {"variant", VariantName(cfg.variant)},
+                        {"equidiff", model.ToJson()},
+                        {"cv_last_displacement", cv_last.ToJson()},
+                        {"cv_mean_velocity_1s", cv_1s.ToJson()},
+                        {"seconds", seconds},
+                        {"ms_per_scene_per_thread", 1e3 * seconds * threads / n},
+                        {"threads", threads}};
+  if (!absl::GetFlag(FLAGS_json).empty()) std::ofstream(absl::GetFlag(FLAGS_json)) << out.dump(2) << "\n";
+  auto row = [](const std::string& name, const nlohmann::json& v) {
+    std::string s = "| " + name + " |";
+    for (double x : v) s += absl::StrFormat(" %.2f |", x);
+    return s;
+  };
+  const std::string label = absl::GetFlag(FLAGS_name).empty() ? VariantName(cfg.variant) : absl::GetFlag(FLAGS_name);
+  std::printf("| model | RMSE 1 s | 2 s | 3 s | 4 s | 5 s |\n| --- | --- | --- | --- | --- | --- |\n");
+  std::printf("%s\n%s\n", row("CV (last 0.2 s)", out["cv_last_displacement"]["rmse"]).c_str(),
+              row("CV (mean velocity, last 1 s)", out["cv_mean_velocity_1s"]["rmse"]).c_str());
+  std::printf("%s\n%s\n", row(label + ", 1 sample", out["equidiff"]["one_sample"]["rmse"]).c_str(),
+              row(label + ", mean of " + std::to_string(absl::GetFlag(FLAGS_samples)), out["equidiff"]["mean_of_samples"]["rmse"]).c_str());
+  std::printf("\nminADE %.2f  minFDE %.2f  miss rate %.3f  NLL@1..5s", out["equidiff"]["min_ade"].get<double>(),
+              out["equidiff"]["min_fde"].get<double>(), out["equidiff"]["miss_rate"].get<double>());
+  for (double v : out["equidiff"]["nll"]) std::printf(" %.2f", v);
+  std::printf("\n%zu scenes in %.1f s (%d threads)\n", n, seconds, threads);
+  return 0;
+}
