@@ -56,3 +56,7 @@ endforeach()
 add_executable(server_test server_test.cc)
 target_link_libraries(server_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME server_test COMMAND server_test)
+
+add_executable(client_test client_test.cc)
+target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+add_test(NAME client_test COMMAND client_test)

@@ -1,0 +1,250 @@
+// equidiff_client: call an EquiDiff server, draw its predictions, and load-test it.
+//
+//   equidiff_client predict --scene scene.json [--svg out.svg] [--json]
+//   equidiff_client predict --ngsim FILE --vehicle 1234 --frame 5678 --svg out.svg
+//   equidiff_client stream  --scene scene.json --every 20 --svg steps.svg
+//   equidiff_client load    --data test.safetensors --concurrency 8 --duration 10 [--sweep 1,2,4,8]
+//   equidiff_client health
+// It connects only to the --address it is given (default 127.0.0.1:50051; several
+// comma-separated addresses are balanced round robin).
+#include <cstdio>
+#include <fstream>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "equidiff/data/dataset_io.h"
+#include "equidiff/data/sample_builder.h"
+#include "google/protobuf/util/json_util.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "load_test.h"
+#include "scene_json.h"
+#include "svg_plot.h"
+
+ABSL_FLAG(std::string, address, "127.0.0.1:50051", "server address(es), comma-separated for round robin");
+ABSL_FLAG(std::string, scene, "", "scene JSON file");
+ABSL_FLAG(std::string, ngsim, "", "NGSIM-layout file to take the scene from (with --vehicle and --frame)");
+ABSL_FLAG(int, vehicle, -1, "vehicle id in --ngsim");
+ABSL_FLAG(int, frame, -1, "frame (10 Hz, even) in --ngsim");
+ABSL_FLAG(std::string, data, "", "dataset file (build_dataset output): scenes for load, or --index for predict");
+ABSL_FLAG(int, index, -1, "sample index in --data for predict/stream");
+ABSL_FLAG(int, samples, 20, "samples per target");
+ABSL_FLAG(uint64_t, seed, 1, "seed");
+ABSL_FLAG(std::string, sampler, "ddpm", "ddpm or ddim");
+ABSL_FLAG(int, ddim_steps, 20, "DDIM steps");
+ABSL_FLAG(std::string, svg, "", "write a figure here");
+ABSL_FLAG(bool, json, false, "print the raw reply as JSON");
+ABSL_FLAG(std::string, save_scene, "", "write the scene as JSON here");
+ABSL_FLAG(int, every, 20, "stream: snapshot every this many iterations");
+ABSL_FLAG(double, deadline, 30, "per-request deadline, seconds");
+ABSL_FLAG(int, concurrency, 8, "load: requests in flight (closed loop)");
+ABSL_FLAG(double, rate, 0, "load: requests per second (open loop; overrides --concurrency)");
+ABSL_FLAG(double, duration, 10, "load: measured seconds");
+ABSL_FLAG(double, warmup, 2, "load: seconds before measuring");
+ABSL_FLAG(std::string, sweep, "", "load: comma-separated concurrency levels, one row each");
+ABSL_FLAG(int, max_scenes, 200, "load: scenes taken from --data");
+ABSL_FLAG(std::string, json_out, "", "load: write the report(s) as JSON here");
+
+using namespace equidiff;
+using namespace equidiff::client;
+
+namespace {
+
+std::string Target() {
+  std::vector<std::string> a = absl::StrSplit(absl::GetFlag(FLAGS_address), ',');
+  if (a.size() == 1) return a[0];
+  return "ipv4:" + absl::GetFlag(FLAGS_address);
+}
+
+void ApplyOptions(v1::PredictRequest* r) {
+  r->set_samples_per_target(absl::GetFlag(FLAGS_samples));
+  r->set_seed(absl::GetFlag(FLAGS_seed));
+  r->set_sampler(absl::GetFlag(FLAGS_sampler) == "ddim" ? v1::SAMPLER_DDIM : v1::SAMPLER_DDPM);
+  r->set_ddim_steps(absl::GetFlag(FLAGS_ddim_steps));
+  r->set_snapshot_every(absl::GetFlag(FLAGS_every));
+}
+
+absl::StatusOr<SceneFile> LoadScene() {
+  if (!absl::GetFlag(FLAGS_scene).empty()) return ReadSceneJson(absl::GetFlag(FLAGS_scene));
+  ModelConfig cfg;
+  if (!absl::GetFlag(FLAGS_data).empty()) {
+    auto ds = data::ReadDataset(absl::GetFlag(FLAGS_data), cfg);
+    if (!ds.ok()) return ds.status();
+    const int i = absl::GetFlag(FLAGS_index);
+    if (i < 0 || i >= static_cast<int>(ds->samples.size()))
+      return absl::InvalidArgumentError(absl::StrFormat("--index must be in 0 .. %d", ds->samples.size() - 1));
+    const auto& s = ds->samples[i];
+    return SceneFromSample(s.scene, s.future, std::to_string(s.vehicle));
+  }
+  if (!absl::GetFlag(FLAGS_ngsim).empty()) {
+    auto rows = data::ReadNgsimFile(absl::GetFlag(FLAGS_ngsim));
+    if (!rows.ok()) return rows.status();
+    data::BuildStats st;
+    for (const auto& s : data::BuildSamples(*rows, cfg, {}, &st))
+      if (s.vehicle == absl::GetFlag(FLAGS_vehicle) && s.frame == absl::GetFlag(FLAGS_frame))
+        return SceneFromSample(s.scene, s.future, std::to_string(s.vehicle));
+    return absl::NotFoundError(absl::StrFormat("no sample for vehicle %d at frame %d (it needs 2.8 s before and 5 s after)",
+                                               absl::GetFlag(FLAGS_vehicle), absl::GetFlag(FLAGS_frame)));
+  }
+  return absl::InvalidArgumentError("give --scene, --data with --index, or --ngsim with --vehicle and --frame");
+}
+
+void PrintTable(const v1::PredictResponse& r) {
+  for (const auto& t : r.targets()) {
+    std::printf("target %s (%d neighbours)\n", t.id().c_str(), t.num_neighbours());
+    std::printf("   t s    mean x    mean y  ellipse95 a x b m  along sd  cross sd   p50 m   p90 m\n");
+    for (int i = 4; i < t.steps_size(); i += 5) {
+      const auto& s = t.steps(i);
+      std::printf("%5.1f %9.2f %9.2f  %7.2f x %6.2f  %8.2f  %8.2f %7.2f %7.2f\n", s.t(), s.mean().x(), s.mean().y(),
+                  s.ellipse95().semi_major(), s.ellipse95().semi_minor(), s.along_track_std(), s.cross_track_std(),
+                  s.distance_p50(), s.distance_p90());
+    }
+  }
+  std::printf("timings ms: queue %.1f, context %.1f, diffusion %.1f, total %.1f; model %s\n", r.timings().queue_ms(),
+              r.timings().context_ms(), r.timings().diffusion_ms(), r.timings().total_ms(), r.model_version().c_str());
+}
+
+bool WriteFile(const std::string& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  return static_cast<bool>(out);
+}
+
+int Fail(const std::string& msg) {
+  std::fprintf(stderr, "%s\n", msg.c_str());
+  return 1;
+}
+
+int Predict(bool stream) {
+  auto scene = LoadScene();
+  if (!scene.ok()) return Fail(scene.status().ToString());
+  if (!absl::GetFlag(FLAGS_save_scene).empty()) WriteFile(absl::GetFlag(FLAGS_save_scene), SceneToJson(*scene));
+  v1::PredictRequest req = scene->request;
+  ApplyOptions(&req);
+  req.set_return_samples(true);
+  auto stub = v1::EquiDiff::NewStub(grpc::CreateChannel(Target(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_deadline) * 1000)));
+  v1::PredictResponse resp;
+  std::vector<v1::Snapshot> snapshots;
+  grpc::Status status;
+  if (stream) {
+    auto reader = stub->PredictStream(&ctx, req);
+    v1::PredictStreamResponse msg;
+    while (reader->Read(&msg)) {
+      if (msg.has_snapshot()) {
+        std::fprintf(stderr, "snapshot after %d iterations (next k = %d)\n", msg.snapshot().iteration(), msg.snapshot().diffusion_step());
+        snapshots.push_back(msg.snapshot());
+      } else {
+        resp = msg.result();
+      }
+    }
+    status = reader->Finish();
+  } else {
+    status = stub->Predict(&ctx, req, &resp);
+  }
+  if (!status.ok()) return Fail(absl::StrFormat("%d %s", static_cast<int>(status.error_code()), status.error_message()));
+  if (absl::GetFlag(FLAGS_json)) {
+    std::string text;
+    (void)google::protobuf::util::MessageToJsonString(resp, &text);
+    std::printf("%s\n", text.c_str());
+  } else {
+    PrintTable(resp);
+  }
+  if (!absl::GetFlag(FLAGS_svg).empty() && resp.targets_size() > 0) {
+    const std::string id = resp.targets(0).id();
+    std::vector<Panel> panels;
+    for (const auto& s : snapshots) {
+      Panel p;
+      p.title = absl::StrFormat("after %d iterations (k = %d)", s.iteration(), s.diffusion_step());
+      for (const auto& t : s.targets())
+        if (t.id() == id)
+          for (const auto& tr : t.samples()) {
+            p.samples.emplace_back();
+            for (const auto& q : tr.points()) p.samples.back().push_back({q.x(), q.y()});
+          }
+      panels.push_back(std::move(p));
+    }
+    Panel final_panel;
+    final_panel.title = absl::StrFormat("target %s: %d samples", id, resp.targets(0).samples_size());
+    final_panel.prediction = &resp.targets(0);
+    panels.push_back(final_panel);
+    if (!WriteFile(absl::GetFlag(FLAGS_svg), RenderSvg(*scene, id, panels))) return Fail("cannot write --svg");
+  }
+  return 0;
+}
+
+int Load() {
+  if (absl::GetFlag(FLAGS_data).empty()) return Fail("load needs --data (a dataset file) for its scenes");
+  auto ds = data::ReadDataset(absl::GetFlag(FLAGS_data), ModelConfig{});
+  if (!ds.ok()) return Fail(ds.status().ToString());
+  LoadOptions o;
+  o.target = Target();
+  const size_t n = std::min<size_t>(absl::GetFlag(FLAGS_max_scenes), ds->samples.size());
+  for (size_t i = 0; i < n; ++i) {
+    const auto& s = ds->samples[i * ds->samples.size() / n];
+    v1::PredictRequest r = SceneFromSample(s.scene, s.future, std::to_string(s.vehicle)).request;
+    ApplyOptions(&r);
+    r.set_seed(absl::GetFlag(FLAGS_seed) + i);
+    o.requests.push_back(std::move(r));
+  }
+  o.rate = absl::GetFlag(FLAGS_rate);
+  o.duration_s = absl::GetFlag(FLAGS_duration);
+  o.warmup_s = absl::GetFlag(FLAGS_warmup);
+  o.deadline_s = absl::GetFlag(FLAGS_deadline);
+  nlohmann::json all = nlohmann::json::array();
+  std::vector<int> levels;
+  if (!absl::GetFlag(FLAGS_sweep).empty()) {
+    for (auto part : absl::StrSplit(absl::GetFlag(FLAGS_sweep), ',')) levels.push_back(std::stoi(std::string(part)));
+    std::printf("| concurrency | requests/s | samples/s | p50 ms | p90 ms | p99 ms | errors |\n| --- | --- | --- | --- | --- | --- | --- |\n");
+  } else {
+    levels.push_back(absl::GetFlag(FLAGS_concurrency));
+  }
+  int errors_total = 0;
+  for (int c : levels) {
+    o.concurrency = c;
+    LoadReport r = RunLoad(o);
+    auto j = r.ToJson();
+    j["concurrency"] = c;
+    j["rate"] = o.rate;
+    all.push_back(j);
+    errors_total += static_cast<int>(r.completed - r.ok);
+    if (levels.size() > 1)
+      std::printf("| %d | %.2f | %.1f | %.1f | %.1f | %.1f | %lld |\n", c, j["requests_per_s"].get<double>(),
+                  j["samples_per_s"].get<double>(), j["latency_ms"]["p50"].get<double>(), j["latency_ms"]["p90"].get<double>(),
+                  j["latency_ms"]["p99"].get<double>(), static_cast<long long>(r.completed - r.ok));
+    else
+      std::printf("%s", r.ToText().c_str());
+    std::fflush(stdout);
+  }
+  if (!absl::GetFlag(FLAGS_json_out).empty()) WriteFile(absl::GetFlag(FLAGS_json_out), all.dump(2) + "\n");
+  return errors_total == 0 ? 0 : 3;
+}
+
+int Health() {
+  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(Target(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+  grpc::health::v1::HealthCheckResponse r;
+  auto s = stub->Check(&ctx, {}, &r);
+  if (!s.ok()) return Fail("health check failed: " + s.error_message());
+  std::printf("%s\n", r.status() == grpc::health::v1::HealthCheckResponse::SERVING ? "SERVING" : "NOT_SERVING");
+  return r.status() == grpc::health::v1::HealthCheckResponse::SERVING ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("equidiff_client predict|stream|load|health [flags]");
+  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  const std::string cmd = args.size() > 1 ? args[1] : "";
+  if (cmd == "predict") return Predict(false);
+  if (cmd == "stream") return Predict(true);
+  if (cmd == "load") return Load();
+  if (cmd == "health") return Health();
+  std::fprintf(stderr, "usage: equidiff_client predict|stream|load|health [flags]  (--help for flags)\n");
+  return 2;
+}
