@@ -54,7 +54,7 @@ std::string RenderSvg(const SceneFile& scene, const std::string& id, const std::
   base.scale = width / (ahead + behind);
   std::string svg = absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" height=\"%.0f\" font-family=\"sans-serif\" font-size=\"12\">\n"
-      "<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n", width, (height + 30) * panels.size());
+      "<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n", width, (height + 30) * panels.size() + 30);
   for (size_t k = 0; k < panels.size(); ++k) {
     View v = base;
     v.ox = behind * v.scale;
@@ -107,9 +107,10 @@ std::string RenderSvg(const SceneFile& scene, const std::string& id, const std::
     svg += Polyline(v, hist, "stroke=\"#2050d0\" stroke-width=\"3\"");
   }
   absl::StrAppendFormat(&svg,
-                        "<text x=\"6\" y=\"%.0f\" fill=\"#555\">blue: target history, grey: neighbours, orange: samples, "
-                        "red: mean and 95%% ellipses at 1-5 s, green dashed: ground truth; 1 m = %.1f px</text>\n</svg>\n",
-                        (height + 30) * panels.size() - 2, base.scale);
+                        "<text x=\"6\" y=\"%.0f\" fill=\"#555\">blue: target history, grey: neighbours, orange: samples,</text>\n"
+                        "<text x=\"6\" y=\"%.0f\" fill=\"#555\">red: mean and 95%% ellipses at 1-5 s, green dashed: ground truth; "
+                        "1 m = %.1f px</text>\n</svg>\n",
+                        (height + 30) * panels.size() + 4, (height + 30) * panels.size() + 20, base.scale);
   return svg;
 }
 

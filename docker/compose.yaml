@@ -1,0 +1,23 @@
+# docker compose -f docker/compose.yaml up --build
+# The server, and a load-test client that waits for it to be healthy.
+services:
+  server:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    image: equidiff-serve:latest
+    ports:
+      - "50051:50051"
+      - "9090:9090"
+    command: ["--compute_threads", "2", "--max_batch_rows", "320"]
+  loadtest:
+    image: equidiff-serve:latest
+    depends_on:
+      server:
+        condition: service_healthy
+    entrypoint: ["/usr/local/bin/equidiff_client", "load", "--address", "server:50051",
+                 "--data", "/data/us101-test.safetensors", "--sampler", "ddim", "--ddim_steps", "20",
+                 "--sweep", "1,2,4,8", "--duration", "20"]
+    volumes:
+      # A dataset file from `build_dataset` (see the README).
+      - ../build/datasets:/data:ro
