@@ -60,3 +60,26 @@ add_test(NAME server_test COMMAND server_test)
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME client_test COMMAND client_test)
+
+# The Python example client (Debian's python3-grpcio) against the real server.
+if(DEBIAN_PYTHON)
+  execute_process(COMMAND ${DEBIAN_PYTHON} -c "import grpc" RESULT_VARIABLE grpc_missing OUTPUT_QUIET ERROR_QUIET)
+  find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin)
+  if(grpc_missing EQUAL 0 AND GRPC_PYTHON_PLUGIN)
+    set(py_stubs ${CMAKE_CURRENT_BINARY_DIR}/python_stubs)
+    add_custom_command(
+      OUTPUT ${py_stubs}/equidiff/v1/equidiff_pb2.py ${py_stubs}/equidiff/v1/equidiff_pb2_grpc.py
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${py_stubs}
+      COMMAND ${Protobuf_PROTOC_EXECUTABLE} -I ${CMAKE_SOURCE_DIR}/proto --python_out=${py_stubs} --grpc_out=${py_stubs}
+              --plugin=protoc-gen-grpc=${GRPC_PYTHON_PLUGIN} ${CMAKE_SOURCE_DIR}/proto/equidiff/v1/equidiff.proto
+      DEPENDS ${CMAKE_SOURCE_DIR}/proto/equidiff/v1/equidiff.proto
+      COMMENT "Generating Python stubs from equidiff.proto")
+    add_custom_target(python_stubs ALL DEPENDS ${py_stubs}/equidiff/v1/equidiff_pb2.py)
+    add_test(NAME python_example_client
+      COMMAND ${DEBIAN_PYTHON} ${CMAKE_SOURCE_DIR}/client/python/test_example_client.py
+              $<TARGET_FILE:equidiff_server> ${py_stubs} ${EQUIDIFF_FIXTURE_DIR}/parity_weights.safetensors
+              ${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json)
+  else()
+    message(STATUS "python3-grpcio or grpc_python_plugin missing: Python example client test skipped")
+  endif()
+endif()
