@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <random>
+#include <thread>
 
 #include "Eigen/Core"
 #include "equidiff/engine.h"
@@ -57,11 +58,13 @@ int main(int argc, char** argv) {
   std::mt19937 gen(1);
   Schedule ddpm = DdpmSchedule(cfg);
   const double c = cfg.channels;
+  const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  for (int threads : {1, cores}) {
   for (int neighbours : {8, 32}) {
     for (int rows : {1, 20, 320, 1280}) {
       std::vector<SceneContext> ctx;
       for (int s = 0; s < (rows + 19) / 20; ++s) ctx.push_back(*(*engine)->Encode(MakeScene(gen, neighbours)));
-      DiffusionBatch batch((*engine)->params(), rows);
+      DiffusionBatch batch((*engine)->params(), rows, threads);
       for (int r = 0; r < rows; ++r) batch.Add({&ctx[r / 20], &ddpm, 1, static_cast<uint64_t>(r), nullptr, 0});
       batch.Step();  // warm-up
       int steps = 0;
@@ -75,18 +78,24 @@ int main(int argc, char** argv) {
       // Multiply-adds x 2 per sample-step: the GEMMs on the 2 columns of a row, plus attention.
       const double flops = 2.0 * 2 * (c * cfg.input_rows() + cfg.blocks * 7 * c * c + cfg.future_len * c) +
                            cfg.blocks * 2.0 * 2 * 2 * (1 + neighbours) * c;
-      std::printf("{\"neighbours\": %d, \"rows\": %d, \"sample_steps_per_s\": %.1f, \"flops_per_sample_step\": %.0f, "
-                  "\"fraction_of_gemm_peak\": %.3f}\n", neighbours, rows, rate, flops, rate * flops / peak);
+      std::printf("{\"threads\": %d, \"neighbours\": %d, \"rows\": %d, \"sample_steps_per_s\": %.1f, "
+                  "\"flops_per_sample_step\": %.0f, \"fraction_of_gemm_peak\": %.3f}\n", threads, neighbours, rows, rate,
+                  flops, rate * flops / peak);
       std::fflush(stdout);
     }
+  }
   }
   SampleJob job{MakeScene(gen, 8), 20, 7, {}};
   (void)(*engine)->Run({job}, 20);
   auto t0 = Clock::now();
   auto res = (*engine)->Run({job}, 20);
   const double ms = Seconds(t0) * 1e3;
+  t0 = Clock::now();
+  (void)(*engine)->Run({job}, 20, cores);
+  const double ms_threads = Seconds(t0) * 1e3;
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
-  std::printf("{\"end_to_end_20_samples_ddpm200_ms\": %.1f, \"peak_rss_mib\": %.1f}\n", ms, ru.ru_maxrss / 1024.0);
+  std::printf("{\"end_to_end_20_samples_ddpm200_ms\": %.1f, \"end_to_end_threads_ms\": %.1f, \"threads\": %d, "
+              "\"peak_rss_mib\": %.1f}\n", ms, ms_threads, cores, ru.ru_maxrss / 1024.0);
   return res.ok() ? 0 : 1;
 }

@@ -20,15 +20,21 @@ out = sys.argv[1]
 cpp = [json.loads(l) for l in open(f"{out}/cpp.jsonl")]
 twin = {(r["neighbours"], r["rows"]): r["twin_sample_steps_per_s"] for r in map(json.loads, open(f"{out}/twin.jsonl"))}
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
-lines = [f"Machine: {cpu}, {os.cpu_count()} cores. GEMM peak (OpenBLAS sgemm 1536^3): {cpp[0]['gemm_peak_flops']/1e9:.1f} GFLOP/s", "",
-         "| neighbours | rows | C++ sample-steps/s | PyTorch twin | C++ / twin | fraction of GEMM peak |", "| --- | --- | --- | --- | --- | --- |"]
-for r in cpp[1:]:
-    if "rows" not in r:
+cores = os.cpu_count()
+lines = [f"Machine: {cpu}, {cores} cores. GEMM peak (OpenBLAS sgemm 1536^3, all cores): {cpp[0]['gemm_peak_flops']/1e9:.1f} GFLOP/s", "",
+         f"| neighbours | rows | C++ 1 thread | C++ {cores} threads | PyTorch twin | C++ {cores} threads / twin | fraction of GEMM peak ({cores} threads) |",
+         "| --- | --- | --- | --- | --- | --- | --- |"]
+rate = {(r["threads"], r["neighbours"], r["rows"]): r for r in cpp if "rows" in r}
+for (th, n, rows), r in sorted(rate.items()):
+    if th != 1:
         continue
-    t = twin[(r["neighbours"], r["rows"])]
-    lines.append(f"| {r['neighbours']} | {r['rows']} | {r['sample_steps_per_s']:.0f} | {t:.0f} | {r['sample_steps_per_s']/t:.2f} | {r['fraction_of_gemm_peak']:.2f} |")
+    m = rate.get((cores, n, rows), r)
+    t = twin[(n, rows)]
+    lines.append(f"| {n} | {rows} | {r['sample_steps_per_s']:.0f} | {m['sample_steps_per_s']:.0f} | {t:.0f} | "
+                 f"{m['sample_steps_per_s']/t:.2f} | {m['fraction_of_gemm_peak']:.2f} |")
 e2e = cpp[-1]
-lines += ["", f"One scene, 20 samples, DDPM-200, 8 neighbours: {e2e['end_to_end_20_samples_ddpm200_ms']:.0f} ms; peak RSS {e2e['peak_rss_mib']:.0f} MiB"]
+lines += ["", f"One scene, 20 samples, DDPM-200, 8 neighbours: {e2e['end_to_end_20_samples_ddpm200_ms']:.0f} ms on one thread, "
+          f"{e2e['end_to_end_threads_ms']:.0f} ms on {e2e['threads']}; peak RSS {e2e['peak_rss_mib']:.0f} MiB"]
 open(f"{out}/denoiser.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY

@@ -10,6 +10,7 @@ add_library(equidiff_model
   src/schedule.cc
   src/noise.cc
   src/diffusion_batch.cc
+  src/worker_pool.cc
   src/engine.cc
   src/stats.cc
 )

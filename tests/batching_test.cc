@@ -48,12 +48,14 @@ TEST(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
   // Small max_rows: rows of later jobs join while earlier ones are mid-diffusion.
   auto mixed = engine->Run(jobs, 7);
   auto wide = engine->Run(jobs, 64);
-  ASSERT_TRUE(mixed.ok() && wide.ok());
+  auto threaded = engine->Run(jobs, 64, 2);  // each step's rows split across two threads
+  ASSERT_TRUE(mixed.ok() && wide.ok() && threaded.ok());
   for (size_t j = 0; j < jobs.size(); ++j) {
     auto alone = engine->Run({jobs[j]}, 1);
     ASSERT_TRUE(alone.ok());
     EXPECT_TRUE(BitEqual(Flatten((*alone)[0]), Flatten((*mixed)[j]))) << "job " << j << " (max_rows 7)";
     EXPECT_TRUE(BitEqual(Flatten((*alone)[0]), Flatten((*wide)[j]))) << "job " << j << " (max_rows 64)";
+    EXPECT_TRUE(BitEqual(Flatten((*alone)[0]), Flatten((*threaded)[j]))) << "job " << j << " (2 threads)";
   }
   // Different seeds give different samples (the test above would pass on constant output).
   EXPECT_FALSE(BitEqual(Flatten((*mixed)[0]), Flatten((*mixed)[2])));
@@ -66,7 +68,7 @@ TEST(BatchingTest, DiffusionStepDoesNotAllocate) {
   Scene scene = testing::RandomScene(gen, 6);
   auto ctx = engine->Encode(scene);
   Schedule ddpm = DdpmSchedule(engine->config());
-  DiffusionBatch batch(engine->params(), 16);
+  DiffusionBatch batch(engine->params(), 16, 2);  // the thread hand-off must not allocate either
   for (int i = 0; i < 16; ++i) batch.Add({&*ctx, &ddpm, 1, static_cast<uint64_t>(i), nullptr, 0});
   batch.Step();  // warm-up: lets the BLAS library set up its own buffers once
   g_mallocs = 0;

@@ -6,8 +6,11 @@
 
 namespace equidiff {
 
-DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows)
-    : p_(p), denoiser_(p, max_rows), slots_(max_rows) {
+DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows, int threads)
+    : p_(p), pool_(std::max(1, threads)), slots_(max_rows) {
+  const int t = std::max(1, threads);
+  denoisers_.reserve(t);
+  for (int i = 0; i < t; ++i) denoisers_.emplace_back(p, max_rows);  // a part can hold every row
   const int dims = 2 * p.config.future_len;
   x_.resize(dims, max_rows);
   eps_.resize(dims, max_rows);
@@ -63,7 +66,10 @@ void DiffusionBatch::Step() {
                   eps_.col(slot).data()};
   }
   if (n == 0) return;
-  denoiser_.Run(rows_.data(), n);
+  step_rows_ = n;
+  // Enough rows per thread to pay for the hand-off; otherwise one thread does it all.
+  const int parts = std::min<int>(denoisers_.size(), std::max(1, n / 8));
+  pool_.Run(parts, &DiffusionBatch::RunPart, this);
   for (int slot : active_) {
     Slot& s = slots_[slot];
     const Schedule& sch = *s.spec.schedule;
@@ -77,6 +83,13 @@ void DiffusionBatch::Step() {
     }
     if (++s.iteration == sch.iterations()) finished_.push_back(slot);
   }
+}
+
+void DiffusionBatch::RunPart(void* self, int part) {
+  auto* b = static_cast<DiffusionBatch*>(self);
+  const int parts = std::min<int>(b->denoisers_.size(), std::max(1, b->step_rows_ / 8));
+  const int begin = b->step_rows_ * part / parts, end = b->step_rows_ * (part + 1) / parts;
+  b->denoisers_[part].Run(b->rows_.data() + begin, end - begin);
 }
 
 void DiffusionBatch::Positions(int slot, double* out) const {

@@ -41,7 +41,7 @@ absl::StatusOr<SceneContext> Engine::Encode(const Scene& scene) const {
   return EncodeScene(params_, scene);
 }
 
-absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>& jobs, int max_rows) const {
+absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>& jobs, int max_rows, int threads) const {
   if (max_rows < 1) return absl::InvalidArgumentError("max_rows must be >= 1");
   std::vector<SceneContext> contexts;
   std::vector<Schedule> schedules;
@@ -66,7 +66,7 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
                          jobs[j].rotate_noise ? &jobs[j].noise_rotation : nullptr,
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
 
-  DiffusionBatch batch(params_, max_rows);
+  DiffusionBatch batch(params_, max_rows, threads);
   std::vector<double> pos(2 * config().future_len);
   while (!pending.empty() || batch.active() > 0) {
     while (!pending.empty() && !batch.full()) {

@@ -17,6 +17,7 @@ ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per
 ABSL_FLAG(double, max_queue_delay_ms, 2.0, "how long an idle compute thread waits to fill its first batch");
 ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, compute_threads, 1, "compute threads, each with its own batch");
+ABSL_FLAG(int, step_threads, 1, "threads splitting each batch's diffusion steps (lower latency)");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
@@ -41,6 +42,7 @@ int main(int argc, char** argv) {
   o.scheduler.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
   o.scheduler.max_queue_size = absl::GetFlag(FLAGS_max_queue_size);
   o.scheduler.compute_threads = absl::GetFlag(FLAGS_compute_threads);
+  o.scheduler.step_threads = absl::GetFlag(FLAGS_step_threads);
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);

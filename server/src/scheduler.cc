@@ -118,7 +118,7 @@ void Scheduler::Admit(std::shared_ptr<Work>& w, DiffusionBatch& batch, std::vect
 }
 
 void Scheduler::Loop(int thread_index) {
-  DiffusionBatch batch(engine_.params(), options_.max_batch_rows);
+  DiffusionBatch batch(engine_.params(), options_.max_batch_rows, options_.step_threads);
   std::vector<std::shared_ptr<Work>> active;  // admitted, not finished
   std::vector<double> pos(2 * engine_.config().future_len);
   while (true) {

@@ -24,6 +24,7 @@ struct SchedulerOptions {
   double max_queue_delay_ms = 2.0;
   int max_queue_size = 256;  // requests accepted but not yet admitted
   int compute_threads = 1;
+  int step_threads = 1;  // threads that share each compute thread's diffusion steps
 };
 
 class Scheduler {

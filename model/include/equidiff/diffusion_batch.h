@@ -11,6 +11,7 @@
 #include "Eigen/Core"
 #include "equidiff/denoiser.h"
 #include "equidiff/schedule.h"
+#include "equidiff/worker_pool.h"
 
 namespace equidiff {
 
@@ -27,7 +28,8 @@ struct RowSpec {
 
 class DiffusionBatch {
  public:
-  DiffusionBatch(const ModelParams& params, int max_rows);
+  // `threads` > 1 splits each step's rows across that many threads (results are unchanged).
+  DiffusionBatch(const ModelParams& params, int max_rows, int threads = 1);
 
   int capacity() const { return static_cast<int>(slots_.size()); }
   int active() const { return static_cast<int>(active_.size()); }
@@ -57,8 +59,12 @@ class DiffusionBatch {
   };
   void DrawNoise(const Slot& s, int iteration, float* out);
 
+  static void RunPart(void* self, int part);
+
   const ModelParams& p_;
-  Denoiser denoiser_;
+  std::vector<Denoiser> denoisers_;  // one per thread, each with its own workspace
+  WorkerPool pool_;
+  int step_rows_ = 0;                // rows gathered for the current step
   std::vector<Slot> slots_;
   std::vector<int> free_, active_, finished_;
   Matrix x_, eps_, z_;  // (2 T_f) x capacity

@@ -49,8 +49,10 @@ class Engine {
   absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
   absl::StatusOr<SceneContext> Encode(const Scene& scene) const;
 
-  // Runs every job with at most `max_rows` sample rows in flight.
-  absl::StatusOr<std::vector<JobResult>> Run(const std::vector<SampleJob>& jobs, int max_rows = 320) const;
+  // Runs every job with at most `max_rows` sample rows in flight, each step's rows split
+  // across `threads` threads. Neither setting changes any result.
+  absl::StatusOr<std::vector<JobResult>> Run(const std::vector<SampleJob>& jobs, int max_rows = 320,
+                                             int threads = 1) const;
 
  private:
   ModelParams params_;
