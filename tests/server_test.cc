@@ -340,17 +340,19 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
 
 TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   ServerOptions o;
-  o.scheduler.max_batch_rows = 8;
+  o.scheduler.max_batch_rows = 4;  // 100 samples: 25 waves of 200 steps, still running at shutdown
   auto server = StartServer(o);
   const int port = server->port();
   std::mt19937 gen(6);
-  const auto req = RequestFor(testing::RandomScene(gen, 2), 16, 1, {});
+  const auto req = RequestFor(testing::RandomScene(gen, 2), 100, 1, {});
   auto busy = std::async(std::launch::async, [&] {
     grpc::ClientContext ctx;
     v1::PredictResponse resp;
     return Stub(port)->Predict(&ctx, req, &resp);
   });
-  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  // Wait until the request is in diffusion (however slow this machine is right now).
+  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
   auto stopping = std::async(std::launch::async, [&] { server->Shutdown(std::chrono::seconds(20)); });
