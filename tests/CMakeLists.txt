@@ -55,6 +55,8 @@ endforeach()
 # The real gRPC server on loopback.
 add_executable(server_test server_test.cc)
 target_link_libraries(server_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+target_compile_definitions(server_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
 add_test(NAME server_test COMMAND server_test)
 
 add_executable(client_test client_test.cc)

@@ -369,6 +369,22 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   stopping.get();
 }
 
+TEST(ServerStartTest, ServesTheShippedWeights) {
+  ServerOptions o;
+  o.address = "127.0.0.1:0";
+  auto s = InferenceServer::Start(EQUIDIFF_SHIPPED_WEIGHTS, o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ((*s)->engine().config().channels, 128);
+  std::mt19937 gen(1);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  auto st = Stub((*s)->port())->Predict(&ctx, RequestFor(testing::RandomScene(gen, 3), 4, 1, {SamplerKind::kDdim, 5}), &resp);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  // A trained model predicts forward motion: the 5 s mean is ahead of the target, not behind.
+  const auto& h = resp.targets(0);
+  EXPECT_GT(h.steps(24).mean().y() - 0.0, 20.0);
+}
+
 TEST(ServerStartTest, RefusesBadWeights) {
   ServerOptions o;
   o.address = "127.0.0.1:0";
