@@ -7,4 +7,4 @@ target_compile_options(equidiff_data PRIVATE -Wall -Wextra)
 
 add_executable(build_dataset tools/build_dataset.cc)
 target_link_libraries(build_dataset PRIVATE equidiff_data absl::flags absl::flags_parse absl::flags_usage
-                      OpenSSL::Crypto nlohmann_json::nlohmann_json)
+                      nlohmann_json::nlohmann_json)

@@ -13,6 +13,7 @@ add_library(equidiff_model
   src/worker_pool.cc
   src/engine.cc
   src/stats.cc
+  src/file_sha256.cc
 )
 target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # EIGEN_USE_BLAS: Eigen hands its large float products outside the diffusion loop (GRU, GAT,
@@ -20,5 +21,5 @@ target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
 target_link_libraries(equidiff_model
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
-  PRIVATE nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
 target_compile_options(equidiff_model PRIVATE -Wall -Wextra)

@@ -7,7 +7,7 @@ add_library(equidiff_server_lib
   src/inference_server.cc)
 target_include_directories(equidiff_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_model equidiff_proto gRPC::grpc++ gRPC::grpc++_reflection
-                      spdlog::spdlog OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::HTTPLIB)
+                      spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::HTTPLIB)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
 
 add_executable(equidiff_server src/main.cc)

@@ -1,8 +1,6 @@
 // build_dataset: NGSIM-layout files (raw or CSV; real or simulated) -> train / val / test
 // dataset files and a manifest. Each input file is one period: the vehicle-id split is per file.
 // usage: build_dataset --out DIR [--skip_malformed] [--location us-101] FILE...
-#include <openssl/evp.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +10,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "equidiff/data/dataset_io.h"
+#include "equidiff/file_sha256.h"
 #include "nlohmann/json.hpp"
 
 ABSL_FLAG(std::string, out, "", "output directory");
@@ -22,18 +21,8 @@ ABSL_FLAG(std::string, name, "dataset", "file name prefix: NAME-train.safetensor
 namespace {
 
 std::string Sha256(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
-  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
-  std::vector<char> buf(1 << 20);
-  while (in.read(buf.data(), buf.size()) || in.gcount() > 0) EVP_DigestUpdate(ctx, buf.data(), in.gcount());
-  unsigned char md[32];
-  unsigned int n = 0;
-  EVP_DigestFinal_ex(ctx, md, &n);
-  EVP_MD_CTX_free(ctx);
-  std::string hex;
-  for (unsigned i = 0; i < n; ++i) absl::StrAppend(&hex, absl::Hex(md[i], absl::kZeroPad2));
-  return hex;
+  auto h = equidiff::FileSha256(path);
+  return h.ok() ? *h : "unreadable";
 }
 
 }  // namespace

@@ -55,7 +55,4 @@ class InferenceServer {
   std::once_flag shutdown_once_;
 };
 
-// SHA-256 of a file, hex.
-absl::StatusOr<std::string> FileSha256(const std::string& path);
-
 }  // namespace equidiff::server
