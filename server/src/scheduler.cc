@@ -114,7 +114,6 @@ void Scheduler::Admit(std::shared_ptr<Work>& w, DiffusionBatch& batch, std::vect
                  static_cast<uint64_t>(sample), nullptr, static_cast<uint64_t>(r)};
     w->slots[r] = batch.Add(spec);
   }
-  if (w->first_iteration_rows == 0) w->first_iteration_rows = w->next_row;
 }
 
 void Scheduler::Loop(int thread_index) {

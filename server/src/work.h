@@ -36,7 +36,6 @@ struct Work {
   std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
   int next_row = 0;        // rows below this have been admitted
   int rows_done = 0;
-  int first_iteration_rows = 0;  // rows admitted at the first admission (snapshot pacing)
   double queue_ms = 0, context_ms = 0, diffusion_ms = 0;
   Clock::time_point diffusion_start;
 
