@@ -1,2 +1,4 @@
 add_executable(denoiser_bench denoiser_bench.cc)
 target_link_libraries(denoiser_bench PRIVATE equidiff_model)
+add_executable(encoder_bench encoder_bench.cc)
+target_link_libraries(encoder_bench PRIVATE equidiff_model)

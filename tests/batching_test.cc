@@ -1,6 +1,7 @@
 // Batching invariance: a scene's samples are bit-identical whether computed alone or in a
 // batch with other scenes at other step indices and samplers. Also: the diffusion loop makes
 // no heap allocation (malloc is wrapped at link time and counted while stepping).
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
 #include <random>
@@ -77,6 +78,76 @@ TEST(BatchingTest, DiffusionStepDoesNotAllocate) {
   g_counting = false;
   EXPECT_EQ(g_mallocs.load(), 0);
   EXPECT_EQ(batch.finished().size(), 16u);
+}
+
+// The server encodes each agent once per request and builds every target's context from those
+// encodings. That must give exactly the context of encoding the target's scene alone, or the
+// server's samples would stop matching the offline engine's.
+bool SameBits(const Matrix& a, const Matrix& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::equal(a.data(), a.data() + a.size(), b.data());
+}
+
+TEST(BatchingTest, SharedAgentEncodingGivesEachTargetsOwnContextBitForBit) {
+  auto engine = testing::LoadFixtureEngine();
+  ASSERT_NE(engine, nullptr);
+  std::mt19937 gen(11);
+  // A dense road: 17 agents (one with a 1-point and some with short histories), every agent with
+  // a full history a target; large world coordinates, where centring order would matter.
+  std::vector<std::vector<Point>> agents;
+  for (int a = 0; a < 17; ++a) {
+    Scene s = testing::RandomScene(gen, 0, {4.5e5 + 6.0 * a, 3.7e6 + 11.0 * (a % 5)});
+    if (a % 6 == 5) s.target.erase(s.target.begin(), s.target.begin() + 10);  // 5 points
+    if (a == 16) s.target.erase(s.target.begin(), s.target.end() - 1);         // seen once
+    agents.push_back(s.target);
+  }
+  std::vector<TargetRef> refs;
+  std::vector<Scene> scenes;
+  for (int a = 0; a < static_cast<int>(agents.size()); ++a) {
+    if (static_cast<int>(agents[a].size()) < engine->config().history_len) continue;
+    std::vector<std::vector<Point>> candidates;
+    std::vector<int> agent_of;
+    for (int j = 0; j < static_cast<int>(agents.size()); ++j)
+      if (j != a && agents[j].size() >= 2) {
+        candidates.push_back(agents[j]);
+        agent_of.push_back(j);
+      }
+    TargetRef ref{a, {}};
+    Scene scene{agents[a], {}};
+    for (int c : SelectNeighbourIndices(agents[a], candidates, engine->config())) {
+      ref.neighbours.push_back(agent_of[c]);
+      scene.neighbours.push_back(agents[agent_of[c]]);
+    }
+    refs.push_back(ref);
+    scenes.push_back(scene);
+  }
+  ASSERT_GE(refs.size(), 10u);
+  auto shared = engine->EncodeTargets(agents, refs);
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  ASSERT_EQ(shared->size(), scenes.size());
+  for (size_t t = 0; t < scenes.size(); ++t) {
+    auto alone = engine->Encode(scenes[t]);
+    ASSERT_TRUE(alone.ok());
+    const SceneContext& x = (*shared)[t];
+    EXPECT_GT(x.num_neighbours, 0) << "target " << t;
+    EXPECT_EQ(x.num_neighbours, alone->num_neighbours) << "target " << t;
+    EXPECT_TRUE(SameBits(x.c, alone->c)) << "target " << t;
+    EXPECT_TRUE(SameBits(x.history, alone->history)) << "target " << t;
+    EXPECT_TRUE(SameBits(x.fuse_in, alone->fuse_in) && SameBits(x.fuse_out, alone->fuse_out)) << "target " << t;
+    for (size_t b = 0; b < x.mem_k.size(); ++b) {
+      EXPECT_TRUE(SameBits(x.gates[b], alone->gates[b])) << "target " << t << " block " << b;
+      EXPECT_TRUE(SameBits(x.mem_k[b], alone->mem_k[b])) << "target " << t << " block " << b;
+      EXPECT_TRUE(SameBits(x.mem_z[b], alone->mem_z[b])) << "target " << t << " block " << b;
+    }
+  }
+  // Bad references are errors that name the field.
+  auto bad = engine->EncodeTargets(agents, {TargetRef{0, {0}}});
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("targets[0].neighbours[0]"), std::string::npos) << bad.status();
+  bad = engine->EncodeTargets(agents, {TargetRef{99, {}}});
+  EXPECT_NE(bad.status().message().find("targets[0].agent"), std::string::npos) << bad.status();
+  bad = engine->EncodeTargets(agents, {TargetRef{5, {}}});  // 5 points: too short for a target
+  EXPECT_NE(bad.status().message().find("targets[0]"), std::string::npos) << bad.status();
 }
 
 }  // namespace

@@ -65,10 +65,19 @@ def main():
     train = [SceneDataset(p) for p in conf["train"]]
     val = SceneDataset(conf["val"])
     weights_per_set = torch.tensor(conf.get("mix", [1.0] * len(train)), dtype=torch.float64)
-    mcfg = ModelConfig(**conf["model"])
-    if mcfg.parameterisation == "cv_residual" and conf.get("future_scale_from_data", True):
-        mcfg.future_scale = round(residual_rms(train[0]), 4)
-    model = EquiDiff(mcfg)
+    init_meta = {}
+    if conf.get("init"):
+        # Fine-tuning: start from exported (EMA) weights. Their config, future_scale included,
+        # is kept: the network was trained to predict targets on that scale.
+        model, init_meta = weights.load(conf["init"])
+        mcfg = model.cfg
+    else:
+        mcfg = ModelConfig(**conf["model"])
+        if mcfg.parameterisation == "cv_residual" and conf.get("future_scale_from_data", True):
+            mcfg.future_scale = round(residual_rms(train[0]), 4)
+        model = EquiDiff(mcfg)
+    init_steps = int(init_meta.get("training_steps", 0))
+    init_wall = float(init_meta.get("training_wall_minutes", 0.0))
     ema = copy.deepcopy(model)
     opt = torch.optim.Adam(model.parameters(), lr=conf["lr"])
     abar = torch.tensor(schedule.alpha_bars(mcfg), dtype=torch.float32)
@@ -84,6 +93,8 @@ def main():
         log(args.out, f"resumed at step {step}")
     else:
         log(args.out, f"config {mcfg.to_json()}")
+        if conf.get("init"):
+            log(args.out, f"initialised from {conf['init']} ({init_steps} steps, {init_wall:.1f} min)")
         log(args.out, f"train samples {[len(d) for d in train]}, mix {conf.get('mix')}, val {len(val)}")
     total, bs = conf["steps"], conf["batch"]
     t_last, running = time.time(), []
@@ -98,7 +109,8 @@ def main():
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), conf["clip"])
         opt.step()
-        decay = min(conf["ema"], (1 + step) / (10 + step))
+        # EMA warm-up from scratch; a fine-tune starts from trained weights, so full decay at once.
+        decay = conf["ema"] if conf.get("init") else min(conf["ema"], (1 + step) / (10 + step))
         with torch.no_grad():
             for pe, pm in zip(ema.parameters(), model.parameters()):
                 pe.mul_(decay).add_(pm, alpha=1 - decay)
@@ -124,8 +136,10 @@ def main():
                 commit = "unknown"
             weights.export(ema, os.path.join(args.out, "ema.safetensors"), {
                 "training_data": json.dumps({"train": [os.path.basename(p) for p in conf["train"]],
-                                             "mix": conf.get("mix"), "samples": [len(d) for d in train]}),
-                "training_steps": str(step), "training_wall_minutes": f"{wall / 60:.1f}",
+                                             "mix": conf.get("mix"), "samples": [len(d) for d in train],
+                                             "initialised_from": init_meta.get("training_data")}),
+                "training_steps": str(init_steps + step),
+                "training_wall_minutes": f"{init_wall + wall / 60:.1f}",
                 "git_commit": commit, "trainer_config": json.dumps(conf),
                 "validation_rmse_1_5s": json.dumps(rmse)})
     log(args.out, "done")

@@ -1,6 +1,6 @@
 // build_dataset: NGSIM-layout files (raw or CSV; real or simulated) -> train / val / test
 // dataset files and a manifest. Each input file is one period: the vehicle-id split is per file.
-// usage: build_dataset --out DIR [--skip_malformed] [--location us-101] FILE...
+// usage: build_dataset --out DIR [--skip_malformed] [--location us-101] [--split test] [--sample_stride 20] FILE...
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -17,6 +17,12 @@ ABSL_FLAG(std::string, out, "", "output directory");
 ABSL_FLAG(bool, skip_malformed, false, "skip and count malformed rows instead of failing");
 ABSL_FLAG(std::string, location, "", "CSV export only: keep rows of this Location");
 ABSL_FLAG(std::string, name, "dataset", "file name prefix: NAME-train.safetensors, ...");
+ABSL_FLAG(std::string, split, "vehicle_id",
+          "vehicle_id: split each file by vehicle id (70/10/20 %, real data); train, val or test: every "
+          "sample goes there and only that file is written (simulated data: one seed per split)");
+ABSL_FLAG(int, sample_stride, 2,
+          "10 Hz frames between one vehicle's samples (2 = 0.2 s; simulated data, where every vehicle "
+          "is present, uses a longer stride to keep the files a manageable size)");
 
 namespace {
 
@@ -39,6 +45,21 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(out);
   equidiff::ModelConfig cfg;  // history/future lengths, radius and neighbour count of MODEL.md
   equidiff::data::BuildOptions opts;
+  opts.sample_stride = absl::GetFlag(FLAGS_sample_stride);
+  const std::string split_rule = absl::GetFlag(FLAGS_split);
+  int fixed_split = -1;
+  if (split_rule == "train") fixed_split = 0;
+  else if (split_rule == "val") fixed_split = 1;
+  else if (split_rule == "test") fixed_split = 2;
+  else if (split_rule != "vehicle_id") {
+    std::fprintf(stderr, "--split must be vehicle_id, train, val or test, got '%s'\n", split_rule.c_str());
+    return 2;
+  }
+  if (opts.sample_stride < 1 || opts.sample_stride % opts.frame_step != 0) {
+    std::fprintf(stderr, "--sample_stride must be a positive multiple of %d frames, got %d\n", opts.frame_step,
+                 opts.sample_stride);
+    return 2;
+  }
   std::vector<equidiff::data::Sample> all;
   nlohmann::json sources = nlohmann::json::array();
   equidiff::data::BuildStats total;
@@ -75,12 +96,18 @@ int main(int argc, char** argv) {
                        {"layout", reader->is_csv() ? "csv" : "raw"}, {"rows", st.rows},
                        {"malformed_rows_skipped", reader->skipped()}, {"vehicles", st.vehicles},
                        {"samples", st.samples}, {"dropped_gap", st.dropped_gap},
-                       {"train", st.per_split[0]}, {"val", st.per_split[1]}, {"test", st.per_split[2]}});
-    for (auto& s : samples) all.push_back(std::move(s));
+                       {"train", fixed_split < 0 ? st.per_split[0] : (fixed_split == 0 ? st.samples : 0)},
+                       {"val", fixed_split < 0 ? st.per_split[1] : (fixed_split == 1 ? st.samples : 0)},
+                       {"test", fixed_split < 0 ? st.per_split[2] : (fixed_split == 2 ? st.samples : 0)}});
+    for (auto& s : samples) {
+      if (fixed_split >= 0) s.split = static_cast<equidiff::data::Split>(fixed_split);
+      all.push_back(std::move(s));
+    }
   }
   nlohmann::json manifest = {
       {"sources", sources},
-      {"split_rule", "per source file: vehicle id <= 0.7 x max id -> train, <= 0.8 x -> val, else test"},
+      {"split_rule", fixed_split >= 0 ? "every sample of every source file -> " + split_rule
+                                      : "per source file: vehicle id <= 0.7 x max id -> train, <= 0.8 x -> val, else test"},
       {"settings", {{"frame_step", opts.frame_step}, {"sample_stride_frames", opts.sample_stride},
                     {"history_points", cfg.history_len}, {"future_points", cfg.future_len},
                     {"neighbour_radius_m", cfg.neighbour_radius}, {"max_neighbours", cfg.max_neighbours},
@@ -88,6 +115,7 @@ int main(int argc, char** argv) {
       {"files", nlohmann::json::object()}};
   const char* names[3] = {"train", "val", "test"};
   for (int split = 0; split < 3; ++split) {
+    if (fixed_split >= 0 && split != fixed_split) continue;
     std::vector<const equidiff::data::Sample*> part;
     int64_t nbrs = 0;
     for (const auto& s : all)
@@ -106,6 +134,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s: %zu samples, %.2f neighbours per sample\n", path.c_str(), part.size(),
                  part.empty() ? 0.0 : double(nbrs) / part.size());
   }
-  std::ofstream(absl::StrCat(out, "/", absl::GetFlag(FLAGS_name), "-manifest.json")) << manifest.dump(2) << "\n";
+  const std::string manifest_name = fixed_split >= 0 ? absl::StrCat(absl::GetFlag(FLAGS_name), "-", split_rule)
+                                                     : absl::GetFlag(FLAGS_name);
+  std::ofstream(absl::StrCat(out, "/", manifest_name, "-manifest.json")) << manifest.dump(2) << "\n";
   return 0;
 }

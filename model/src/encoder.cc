@@ -2,18 +2,20 @@
 
 #include <cmath>
 
+#include "equidiff/gemm.h"
+
 namespace equidiff {
 namespace {
 
-// Offsets and GRU inputs of one track, centred on the target's position now. Slots are
-// aligned at the end: a track of L points fills the last L-1 of T slots.
+// Offsets and GRU inputs of one track. Slots are aligned at the end: a track of L points
+// fills the last L-1 of T slots.
 struct Motion {
   Matrix offsets;  // T x 2 (metres), zero before the first valid slot
   Matrix inputs;   // 2 x T: [speed / speed_scale, signed turning angle]
   int first = 0;   // first valid slot
 };
 
-Motion ComputeMotion(const std::vector<Point>& track, Point origin, const ModelConfig& cfg) {
+Motion ComputeMotion(const std::vector<Point>& track, const ModelConfig& cfg) {
   const int t = cfg.history_offsets();
   Motion m;
   m.offsets = Matrix::Zero(t, 2);
@@ -22,12 +24,11 @@ Motion ComputeMotion(const std::vector<Point>& track, Point origin, const ModelC
   std::vector<float> speed(t, 0.0f);
   for (size_t i = 1; i < track.size(); ++i) {
     const int slot = m.first + static_cast<int>(i) - 1;
-    // Centre in double, then round: the same float values the PyTorch twin sees after its
-    // own centring for coordinates of ordinary size, and exact for huge ones.
-    const float x1 = static_cast<float>(track[i].x - origin.x), y1 = static_cast<float>(track[i].y - origin.y);
-    const float x0 = static_cast<float>(track[i - 1].x - origin.x), y0 = static_cast<float>(track[i - 1].y - origin.y);
-    m.offsets(slot, 0) = x1 - x0;
-    m.offsets(slot, 1) = y1 - y0;
+    // Difference in double, then round: exact for huge world coordinates, within float
+    // rounding of what the PyTorch twin computes from centred float32 positions, and the same
+    // whichever vehicle the scene is centred on (which is what lets agents be encoded once).
+    m.offsets(slot, 0) = static_cast<float>(track[i].x - track[i - 1].x);
+    m.offsets(slot, 1) = static_cast<float>(track[i].y - track[i - 1].y);
     speed[slot] = std::sqrt(m.offsets(slot, 0) * m.offsets(slot, 0) + m.offsets(slot, 1) * m.offsets(slot, 1)) /
                   static_cast<float>(cfg.dt);
   }
@@ -45,16 +46,25 @@ Motion ComputeMotion(const std::vector<Point>& track, Point origin, const ModelC
 
 float Sigmoid(float x) { return 1.0f / (1.0f + std::exp(-x)); }
 
+// C = A B on the fixed-order kernel (B and C have an even number of columns).
+void FixedOrderProduct(const Matrix& a, const Matrix& b, Matrix& c) {
+  Gemm(a.data(), static_cast<int>(a.rows()), b.data(), static_cast<int>(b.rows()), c.data(),
+       static_cast<int>(c.rows()), static_cast<int>(a.rows()), static_cast<int>(a.cols()), static_cast<int>(b.cols()));
+}
+
 // GRU over all vehicles at once (one column each); a column is updated only from its first
-// valid slot on, so shorter histories start from h = 0 exactly as in the twin.
+// valid slot on, so shorter histories start from h = 0 exactly as in the twin. The products
+// run on the fixed-order kernel, so a column's result does not depend on the others; an odd
+// count gets one idle padding column.
 Matrix RunGru(const GruParams& g, const std::vector<Motion>& motions, int d, int t) {
   const int v = static_cast<int>(motions.size());
-  Matrix h = Matrix::Zero(d, v), x(2, v), gi(3 * d, v), gh(3 * d, v);
+  const int cols = v + (v & 1);
+  Matrix h = Matrix::Zero(d, cols), x = Matrix::Zero(2, cols), gi(3 * d, cols), gh(3 * d, cols);
   for (int s = 0; s < t; ++s) {
     for (int j = 0; j < v; ++j) x.col(j) = motions[j].inputs.col(s);
-    gi.noalias() = g.w_ih * x;
+    FixedOrderProduct(g.w_ih, x, gi);
     gi.colwise() += g.b_ih;
-    gh.noalias() = g.w_hh * h;
+    FixedOrderProduct(g.w_hh, h, gh);
     gh.colwise() += g.b_hh;
     for (int j = 0; j < v; ++j) {
       if (s < motions[j].first) continue;
@@ -66,7 +76,7 @@ Matrix RunGru(const GruParams& g, const std::vector<Motion>& motions, int d, int
       }
     }
   }
-  return h;
+  return h.leftCols(v);
 }
 
 // One GAT layer on the star graph target <- {target} U neighbours (column 0 is the target).
@@ -93,7 +103,22 @@ Vector RunGat(const GatParams& gat, const Matrix& h) {
 
 }  // namespace
 
-SceneContext EncodeScene(const ModelParams& p, const Scene& scene) {
+std::vector<AgentEncoding> EncodeAgents(const ModelParams& p, const std::vector<const std::vector<Point>*>& tracks) {
+  const ModelConfig& cfg = p.config;
+  std::vector<Motion> motions;
+  motions.reserve(tracks.size());
+  for (const auto* track : tracks) motions.push_back(ComputeMotion(*track, cfg));
+  const Matrix h = RunGru(p.gru, motions, cfg.hidden_dim, cfg.history_offsets());
+  std::vector<AgentEncoding> out(tracks.size());
+  for (size_t j = 0; j < tracks.size(); ++j) {
+    out[j].offsets = std::move(motions[j].offsets);
+    out[j].h = h.col(static_cast<int>(j));
+  }
+  return out;
+}
+
+SceneContext AssembleContext(const ModelParams& p, const Scene& scene, const AgentEncoding& target,
+                             const std::vector<const AgentEncoding*>& neighbours) {
   const ModelConfig& cfg = p.config;
   const int d = cfg.hidden_dim, t = cfg.history_offsets(), c = cfg.channels;
   const int n = static_cast<int>(scene.neighbours.size());
@@ -101,14 +126,12 @@ SceneContext EncodeScene(const ModelParams& p, const Scene& scene) {
   ctx.now = scene.target.back();
   ctx.num_neighbours = n;
 
-  std::vector<Motion> motions;
-  motions.push_back(ComputeMotion(scene.target, ctx.now, cfg));
-  for (const auto& nb : scene.neighbours) motions.push_back(ComputeMotion(nb, ctx.now, cfg));
-  Matrix h = RunGru(p.gru, motions, d, t);
-
+  Matrix h(d, n + 1);  // column 0: the target
+  h.col(0) = target.h;
+  for (int j = 0; j < n; ++j) h.col(j + 1) = neighbours[j]->h;
   ctx.c = cfg.variant == Variant::kNoGat ? Vector(h.col(0)) : RunGat(p.gat, h);
-  ctx.history = motions[0].offsets / static_cast<float>(cfg.offset_scale);
-  ctx.last_offset = motions[0].offsets.row(t - 1).transpose();
+  ctx.history = target.offsets / static_cast<float>(cfg.offset_scale);
+  ctx.last_offset = target.offsets.row(t - 1).transpose();
 
   ctx.fuse_in = p.fuse_in.w_context * ctx.c;
   ctx.fuse_out = p.fuse_out.w_context * ctx.c;
@@ -121,7 +144,7 @@ SceneContext EncodeScene(const ModelParams& p, const Scene& scene) {
     Matrix f(t + 1, 2);
     f(0, 0) = static_cast<float>((now_j.x - ctx.now.x) / cfg.length_scale);
     f(0, 1) = static_cast<float>((now_j.y - ctx.now.y) / cfg.length_scale);
-    f.bottomRows(t) = motions[j + 1].offsets / static_cast<float>(cfg.offset_scale);
+    f.bottomRows(t) = neighbours[j]->offsets / static_cast<float>(cfg.offset_scale);
     Vector gate = (p.mem_gate_w * h.col(j + 1) + p.mem_gate_b).unaryExpr(&Sigmoid);
     mem.middleCols(2 * j, 2).noalias() = p.mem_proj * (gate.asDiagonal() * f);
   }
@@ -130,6 +153,15 @@ SceneContext EncodeScene(const ModelParams& p, const Scene& scene) {
     ctx.mem_z.push_back(blk.w_z * mem);
   }
   return ctx;
+}
+
+SceneContext EncodeScene(const ModelParams& p, const Scene& scene) {
+  std::vector<const std::vector<Point>*> tracks{&scene.target};
+  for (const auto& nb : scene.neighbours) tracks.push_back(&nb);
+  const std::vector<AgentEncoding> agents = EncodeAgents(p, tracks);
+  std::vector<const AgentEncoding*> neighbours;
+  for (size_t j = 1; j < agents.size(); ++j) neighbours.push_back(&agents[j]);
+  return AssembleContext(p, scene, agents[0], neighbours);
 }
 
 }  // namespace equidiff

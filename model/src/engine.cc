@@ -41,6 +41,46 @@ absl::StatusOr<SceneContext> Engine::Encode(const Scene& scene) const {
   return EncodeScene(params_, scene);
 }
 
+absl::StatusOr<std::vector<SceneContext>> Engine::EncodeTargets(const std::vector<std::vector<Point>>& agents,
+                                                                const std::vector<TargetRef>& targets) const {
+  const int n = static_cast<int>(agents.size());
+  std::vector<Scene> scenes(targets.size());
+  std::vector<int> slot(n, -1);  // agent -> position in the GRU batch
+  std::vector<const std::vector<Point>*> tracks;
+  auto use = [&](int a) {
+    if (slot[a] < 0) {
+      slot[a] = static_cast<int>(tracks.size());
+      tracks.push_back(&agents[a]);
+    }
+  };
+  for (size_t t = 0; t < targets.size(); ++t) {
+    const TargetRef& ref = targets[t];
+    if (ref.agent < 0 || ref.agent >= n)
+      return absl::InvalidArgumentError(absl::StrCat("targets[", t, "].agent: ", ref.agent, " is not in 0 .. ", n - 1));
+    scenes[t].target = agents[ref.agent];
+    for (size_t j = 0; j < ref.neighbours.size(); ++j) {
+      const int a = ref.neighbours[j];
+      if (a < 0 || a >= n || a == ref.agent)
+        return absl::InvalidArgumentError(absl::StrCat("targets[", t, "].neighbours[", j, "]: ", a,
+                                                       " is not another agent's index"));
+      scenes[t].neighbours.push_back(agents[a]);
+    }
+    if (auto s = ValidateScene(scenes[t], config()); !s.ok())
+      return absl::InvalidArgumentError(absl::StrCat("targets[", t, "]: ", s.message()));
+    use(ref.agent);
+    for (int a : ref.neighbours) use(a);
+  }
+  const std::vector<AgentEncoding> encoded = EncodeAgents(params_, tracks);
+  std::vector<SceneContext> out;
+  out.reserve(targets.size());
+  for (size_t t = 0; t < targets.size(); ++t) {
+    std::vector<const AgentEncoding*> nbrs;
+    for (int a : targets[t].neighbours) nbrs.push_back(&encoded[slot[a]]);
+    out.push_back(AssembleContext(params_, scenes[t], encoded[slot[targets[t].agent]], nbrs));
+  }
+  return out;
+}
+
 absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>& jobs, int max_rows, int threads) const {
   if (max_rows < 1) return absl::InvalidArgumentError("max_rows must be >= 1");
   std::vector<SceneContext> contexts;

@@ -36,22 +36,30 @@ absl::Status ValidateScene(const Scene& scene, const ModelConfig& cfg) {
   return absl::OkStatus();
 }
 
-std::vector<std::vector<Point>> SelectNeighbours(const std::vector<Point>& target,
-                                                 const std::vector<std::vector<Point>>& candidates,
-                                                 const ModelConfig& cfg) {
+std::vector<int> SelectNeighbourIndices(const std::vector<Point>& target,
+                                        const std::vector<std::vector<Point>>& candidates,
+                                        const ModelConfig& cfg) {
   const Point now = target.back();
-  std::vector<std::pair<double, size_t>> near;
+  std::vector<std::pair<double, int>> near;
   for (size_t i = 0; i < candidates.size(); ++i) {
     if (candidates[i].empty()) continue;
     const Point p = candidates[i].back();
     const double d = std::hypot(p.x - now.x, p.y - now.y);
-    if (d <= cfg.neighbour_radius) near.emplace_back(d, i);
+    if (d <= cfg.neighbour_radius) near.emplace_back(d, static_cast<int>(i));
   }
   std::stable_sort(near.begin(), near.end(),
                    [](const auto& a, const auto& b) { return a.first < b.first; });
   if (static_cast<int>(near.size()) > cfg.max_neighbours) near.resize(cfg.max_neighbours);
+  std::vector<int> out;
+  for (const auto& [_, i] : near) out.push_back(i);
+  return out;
+}
+
+std::vector<std::vector<Point>> SelectNeighbours(const std::vector<Point>& target,
+                                                 const std::vector<std::vector<Point>>& candidates,
+                                                 const ModelConfig& cfg) {
   std::vector<std::vector<Point>> out;
-  for (const auto& [_, i] : near) out.push_back(candidates[i]);
+  for (int i : SelectNeighbourIndices(target, candidates, cfg)) out.push_back(candidates[i]);
   return out;
 }
 

@@ -101,13 +101,23 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
     PreparedTarget t;
     t.id = req.agents(ti).id();
     t.scene.target = tracks[ti];
+    t.ref.agent = ti;
+    // A vehicle seen only "now" has no motion to encode: not a neighbour (MODEL.md §1 note).
     std::vector<std::vector<Point>> candidates;
+    std::vector<int> agent_of;
     for (int j = 0; j < n; ++j)
-      if (j != ti && tracks[j].size() >= 2) candidates.push_back(tracks[j]);
-    t.scene.neighbours = SelectNeighbours(t.scene.target, candidates, cfg);
+      if (j != ti && tracks[j].size() >= 2) {
+        candidates.push_back(tracks[j]);
+        agent_of.push_back(j);
+      }
+    for (int c : SelectNeighbourIndices(t.scene.target, candidates, cfg)) {
+      t.ref.neighbours.push_back(agent_of[c]);
+      t.scene.neighbours.push_back(tracks[agent_of[c]]);
+    }
     t.heading = HeadingOf(t.scene.target);
     out.targets.push_back(std::move(t));
   }
+  out.agents = std::move(tracks);
   return out;
 }
 

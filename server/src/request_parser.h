@@ -19,11 +19,13 @@ struct Limits {
 
 struct PreparedTarget {
   std::string id;
-  Scene scene;
+  Scene scene;     // the target's scene, as the offline engine would take it
+  TargetRef ref;   // the same scene by index into PreparedRequest::agents (shared encoding)
   Point heading;
 };
 
 struct PreparedRequest {
+  std::vector<std::vector<Point>> agents;  // every agent's last (up to) history_len points
   std::vector<PreparedTarget> targets;
   int samples = 20;
   uint64_t seed = 0;

@@ -94,11 +94,12 @@ void Scheduler::Admit(std::shared_ptr<Work>& w, DiffusionBatch& batch, std::vect
     auto schedule = engine_.MakeSchedule(w->request.sampler);
     if (!schedule.ok()) return Finish(*w, batch, schedule.status());
     w->schedule = std::move(*schedule);
-    for (const auto& t : w->request.targets) {
-      auto ctx = engine_.Encode(t.scene);
-      if (!ctx.ok()) return Finish(*w, batch, absl::InvalidArgumentError(absl::StrCat("target '", t.id, "': ", ctx.status().message())));
-      w->contexts.push_back(std::move(*ctx));
-    }
+    // Each agent's GRU runs once for the whole request, shared by every target it is near.
+    std::vector<TargetRef> refs;
+    for (const auto& t : w->request.targets) refs.push_back(t.ref);
+    auto contexts = engine_.EncodeTargets(w->request.agents, refs);
+    if (!contexts.ok()) return Finish(*w, batch, contexts.status());
+    w->contexts = std::move(*contexts);
     w->samples.assign(w->request.targets.size(),
                       std::vector<std::vector<Point>>(w->request.samples, std::vector<Point>(engine_.config().future_len)));
     w->slots.assign(w->total_rows(), -1);

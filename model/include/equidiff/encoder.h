@@ -22,8 +22,26 @@ struct SceneContext {
   std::vector<Matrix> mem_k, mem_z; // per block, C x 2N (token j in columns 2j, 2j+1)
 };
 
-// Runs the GRU of every vehicle once, the GAT, and the memory tokens' keys and values.
-// The scene must already have passed ValidateScene.
+// What the encoder computes from one vehicle's history alone: its motion offsets and its GRU
+// state. Neither depends on which vehicle is the target (offsets are differences of
+// consecutive points, taken in double), nor on which other vehicles are encoded with it (the
+// GRU's products use the fixed-order kernel of gemm.h), so one encoding per agent can serve
+// every target of a request, bit for bit the same as encoding each target's scene alone.
+struct AgentEncoding {
+  Matrix offsets;  // T x 2 metres, zero before the track's first offset
+  Vector h;        // D: the GRU's final hidden state
+};
+
+// Encodes every track (2 .. history_len points each) in one batched GRU run.
+std::vector<AgentEncoding> EncodeAgents(const ModelParams& params, const std::vector<const std::vector<Point>*>& tracks);
+
+// The rest of the encoder for one scene, from its vehicles' encodings: GAT, memory tokens,
+// per-block keys and values. `neighbours[j]` is the encoding of scene.neighbours[j].
+SceneContext AssembleContext(const ModelParams& params, const Scene& scene, const AgentEncoding& target,
+                             const std::vector<const AgentEncoding*>& neighbours);
+
+// EncodeAgents over the scene's vehicles + AssembleContext. The scene must already have
+// passed ValidateScene.
 SceneContext EncodeScene(const ModelParams& params, const Scene& scene);
 
 }  // namespace equidiff

@@ -32,6 +32,13 @@ struct SampleJob {
   Eigen::Matrix2f noise_rotation = Eigen::Matrix2f::Identity();
 };
 
+// One target of a multi-target request, by index into the request's agent tracks: its own
+// track and its neighbours' (as SelectNeighbourIndices picks them).
+struct TargetRef {
+  int agent = 0;
+  std::vector<int> neighbours;
+};
+
 struct JobResult {
   // num_samples trajectories of future_len points each, world frame.
   std::vector<std::vector<Point>> samples;
@@ -48,6 +55,12 @@ class Engine {
 
   absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
   absl::StatusOr<SceneContext> Encode(const Scene& scene) const;
+  // Encodes each agent's history once (one batched GRU run over every agent some target uses)
+  // and then every target's scene from those encodings: the same contexts, bit for bit, as
+  // Encode on each target's scene, at the cost of one GRU per agent instead of one per
+  // (target, neighbour) pair.
+  absl::StatusOr<std::vector<SceneContext>> EncodeTargets(const std::vector<std::vector<Point>>& agents,
+                                                          const std::vector<TargetRef>& targets) const;
 
   // Runs every job with at most `max_rows` sample rows in flight, each step's rows split
   // across `threads` threads. Neither setting changes any result.

@@ -28,5 +28,10 @@ absl::Status ValidateScene(const Scene& scene, const ModelConfig& config);
 std::vector<std::vector<Point>> SelectNeighbours(const std::vector<Point>& target,
                                                  const std::vector<std::vector<Point>>& candidates,
                                                  const ModelConfig& config);
+// The same selection as indices into `candidates`, for callers that share per-agent work
+// (the server encodes each agent's history once per request, whichever targets it is near).
+std::vector<int> SelectNeighbourIndices(const std::vector<Point>& target,
+                                        const std::vector<std::vector<Point>>& candidates,
+                                        const ModelConfig& config);
 
 }  // namespace equidiff
