@@ -52,6 +52,17 @@ foreach(t ngsim_reader_test sample_builder_test)
   add_test(NAME ${t} COMMAND ${t})
 endforeach()
 
+# The SUMO side of the data pipeline: converter cases and a short real SUMO run of both sites
+# through the converter and build_dataset (Debian's sumo, numpy).
+find_program(SUMO_BIN sumo)
+if(DEBIAN_PYTHON AND SUMO_BIN)
+  add_test(NAME sumo_pipeline_test
+    COMMAND ${DEBIAN_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/data/sumo/tests)
+  set_tests_properties(sumo_pipeline_test PROPERTIES ENVIRONMENT "EQUIDIFF_BUILD_DATASET=$<TARGET_FILE:build_dataset>")
+else()
+  message(STATUS "sumo not found: the SUMO pipeline test is skipped")
+endif()
+
 # The real gRPC server on loopback.
 add_executable(server_test server_test.cc)
 target_link_libraries(server_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)

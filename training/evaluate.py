@@ -2,7 +2,7 @@
 spread, as equidiff_eval picks them), the same noise streams, the same metrics.
 
 usage: /usr/bin/python3 training/evaluate.py --weights W --data D --max_scenes 200 \
-           [--sampler ddim --ddim_steps 20] [--compare cpp.json]
+           [--sampler ddim --ddim_steps 20] [--rotate] [--json out.json] [--compare cpp.json]
 """
 import argparse
 import json
@@ -38,6 +38,10 @@ def main():
     ap.add_argument("--sampler", default="ddpm")
     ap.add_argument("--ddim_steps", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--rotate", action="store_true",
+                    help="turn every scene, its ground truth and its noise by a random angle about the target (as "
+                         "equidiff_eval --rotate: an equivariant model's metrics stay the same)")
+    ap.add_argument("--json", default="", help="write the results here")
     ap.add_argument("--compare", help="equidiff_eval JSON to compare with")
     a = ap.parse_args()
     torch.set_num_threads(os.cpu_count())
@@ -46,15 +50,24 @@ def main():
     n = min(a.max_scenes, len(ds))
     idx = torch.tensor([i * len(ds) // n for i in range(n)])
     sched = sampler.make_schedule(model.cfg, a.sampler, a.ddim_steps)
+    angles = torch.rand(n, generator=torch.Generator().manual_seed(a.seed)) * 2 * math.pi
+    truth = ds.future[idx].double()
     outs = []
     for start in range(0, n, 32):
         b = idx[start:start + 32]
         t, p, l, _ = ds.batch(b)
-        outs.append(sampler.sample(model, t, p, l, a.samples, a.seed + start, sched).double())
+        if a.rotate:
+            ang = angles[start:start + 32]
+            rot = torch.stack([torch.stack([ang.cos(), ang.sin()], -1), torch.stack([-ang.sin(), ang.cos()], -1)], -2)
+            c = t[:, -1:].clone()                                 # rotate about the target now: v -> (v - c) R + c
+            t = (t - c) @ rot + c
+            p = (p - c[:, None]) @ rot[:, None] + c[:, None]
+            truth[start:start + 32] = ((truth[start:start + 32] - c.double()) @ rot.double() + c.double())
+        rotation = rot if a.rotate else None
+        outs.append(sampler.sample(model, t, p, l, a.samples, a.seed + start, sched, noise_rotation=rotation).double())
         print(f"\r{min(start + 32, n)} / {n} scenes", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     samples = torch.cat(outs)                                   # (n, S, T_f, 2)
-    truth = ds.future[idx].double()
     one = (samples[:, 0] - truth).norm(dim=-1)
     mean = (samples.mean(1) - truth).norm(dim=-1)
     dist = (samples - truth[:, None]).norm(dim=-1)             # (n, S, T_f)
@@ -65,7 +78,13 @@ def main():
            "min_fde": dist[..., -1].min(1).values.mean().item(),
            "miss_rate": (dist[..., -1].min(1).values > 2.0).double().mean().item(),
            "nll": [sum(kde_nll(samples[i, :, h], truth[i, h]) for i in range(n)) / n for h in HORIZONS]}
+    res["settings"] = {"weights": os.path.basename(a.weights), "data": os.path.basename(a.data), "scenes": n,
+                       "samples": a.samples, "sampler": a.sampler, "ddim_steps": a.ddim_steps, "rotate": a.rotate,
+                       "variant": model.cfg.variant, "evaluator": "PyTorch twin (training/evaluate.py)"}
     print(json.dumps(res, indent=1))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(res, f, indent=1)
     if a.compare:
         cpp = json.load(open(a.compare))["equidiff"]
         worst = 0.0

@@ -19,8 +19,8 @@ def sample(model, target, nbr_pos, nbr_len, num_samples, seed, sched, snapshots=
            noise_rotation=None):
     """-> world positions (B, num_samples, T_f, 2). Sample i of scene b uses the noise stream
     (seed + b, i). `snapshots`, if a list, receives x after every iteration (R, T_f, 2).
-    `noise_rotation` (2x2), if given, rotates every noise draw z -> z R: the equivariance
-    test's way to feed a rotated scene the rotated noise."""
+    `noise_rotation` (2x2, or (B, 2, 2) per scene), if given, rotates every noise draw z -> z R:
+    the equivariance tests' way to feed a rotated scene the rotated noise."""
     cfg = model.cfg
     b = target.shape[0]
     ctx = model.encode(target, nbr_pos, nbr_len)
@@ -33,7 +33,10 @@ def sample(model, target, nbr_pos, nbr_len, num_samples, seed, sched, snapshots=
     def draw(iteration):
         z = np.stack([noise.normals(s, i, iteration, dims) for s, i in zip(seeds, sample_idx)])
         z = torch.from_numpy(z).reshape(-1, cfg.future_len, 2)
-        return z if noise_rotation is None else z @ noise_rotation
+        if noise_rotation is None:
+            return z
+        # One 2x2 for every scene, or (B, 2, 2): one per scene (the rotated evaluation).
+        return z @ (noise_rotation[rows] if noise_rotation.dim() == 3 else noise_rotation)
 
     x = draw(0)
     for it, k in enumerate(sched.timesteps):
