@@ -108,7 +108,9 @@ def test_short_sumo_run_goes_through_the_whole_pipeline(tmp_path):
     for site, length_m, lanes in (("us101", 640.0, 8), ("i80", 500.0, 7)):
         a = np.loadtxt(out / f"{site}-test.txt")
         assert a.shape[1] == 18 and len(a) > 1000
-        assert a[:, 5].min() >= 0 and a[:, 5].max() <= length_m / FT + 1e-6
+        # The crop is on SUMO's positions; tracking error (sigma 0.05 m) may move a row ~1 ft past an end.
+        assert a[:, 5].min() >= -1.0 and a[:, 5].max() <= length_m / FT + 1.0
+        assert np.mean((a[:, 5] >= 0) & (a[:, 5] <= length_m / FT)) > 0.99
         assert set(np.unique(a[:, 13])) <= set(range(1, lanes + 1))
         assert len(np.unique(a[:, 13])) >= 5                       # traffic on every main lane
         veh = a[:, 0]
