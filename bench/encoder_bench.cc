@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
     const double shared = BestMs([&] { (void)(*engine)->EncodeTargets(agents, refs); }, reps);
     std::printf("| %d | %.1f | %.2f | %.2f | %.2fx |\n", n, nbrs / n, alone, shared, alone / shared);
   }
-  std::printf("\nBest of several repetitions, one thread; weights %s (C = %d, D = %d).\n", argv[1], cfg.channels,
+  std::printf("\nBest of several repetitions, one calling thread; weights %s (C = %d, D = %d).\n", argv[1], cfg.channels,
               cfg.hidden_dim);
   return 0;
 }

@@ -4,20 +4,25 @@
 # EquiDiff-Ctx / EquiDiff-Eq (training/configs/sim_c64_*.json). EquiDiff-Eq runs in the PyTorch
 # evaluator (the C++ engine implements the equivariant variants only), so the ablation rows all
 # use the same scenes and the same noise streams (seed + scene, sample) in both evaluators.
-# usage: scripts/evaluate_sim.sh [shipped-weights] [scenes] [ablation-scenes]
+# usage: scripts/evaluate_sim.sh [all|shipped|ablations] [shipped-weights] [scenes] [ablation-scenes]
+# (shipped / ablations: run only that part's evaluations; the tables are written from what exists)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-weights=${1:-model/weights/equidiff-us101.safetensors}
-scenes=${2:-1000}
-ab_scenes=${3:-300}
+part=${1:-all}
+weights=${2:-model/weights/equidiff-us101.safetensors}
+scenes=${3:-1000}
+ab_scenes=${4:-300}
 py=/usr/bin/python3
 out=docs/results
 data=build/datasets/sim-test.safetensors
 [ -f "$data" ] || { echo "$data is missing: run scripts/simulate.sh" >&2; exit 1; }
 cmake --build build -j"$(nproc)" --target equidiff_eval_tool >/dev/null
-E="./build/eval/equidiff_eval --data $data --threads $(nproc)"
+E="./build/eval/equidiff_eval --data $data --threads ${EVAL_THREADS:-$(nproc)}"
+if [ "$part" != ablations ]; then
 $E --weights "$weights" --max_scenes "$scenes" --json $out/sim_test_ddpm.json
 $E --weights "$weights" --max_scenes "$scenes" --rotate --json $out/sim_test_ddpm_rotated.json
+fi
+if [ "$part" != shipped ]; then
 for v in equidiff equidiff-ctx; do
   $E --weights "build/runs/sim_c64_$v/ema.safetensors" --max_scenes "$ab_scenes" --json "$out/sim_ablation_$v.json"
 done
@@ -26,6 +31,13 @@ for r in "" "--rotate"; do
   $py training/evaluate.py --weights build/runs/sim_c64_equidiff-eq/ema.safetensors --data "$data" \
     --max_scenes "$ab_scenes" $r --json "$out/sim_ablation_equidiff-eq${r:+_rotated}.json" >/dev/null
 done
+# The two evaluators on the same weights, scenes and noise (the ablation EquiDiff, 40 scenes).
+$E --weights build/runs/sim_c64_equidiff/ema.safetensors --max_scenes 40 --sampler ddim --ddim_steps 10 \
+  --json build/cross_check_cpp.json >/dev/null
+$py training/evaluate.py --weights build/runs/sim_c64_equidiff/ema.safetensors --data "$data" --max_scenes 40 \
+  --sampler ddim --ddim_steps 10 --compare build/cross_check_cpp.json | tail -1 > build/cross_check.txt
+fi
+[ "$part" = shipped ] && exit 0
 $py - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
@@ -57,6 +69,8 @@ for name, key in (("EquiDiff", "sim_ablation_equidiff"), ("EquiDiff, every scene
                   ("EquiDiff-Eq (no equivariance; PyTorch evaluator)", "sim_ablation_equidiff-eq"),
                   ("EquiDiff-Eq, every scene rotated (PyTorch evaluator)", "sim_ablation_equidiff-eq_rotated")):
     lines += rows(name, ld(key))
+lines += ["", "Evaluator cross-check (ablation EquiDiff weights, 40 scenes, DDIM-10): PyTorch vs C++ "
+          + open("build/cross_check.txt").read().strip().replace("largest difference to the C++ evaluator: ", "largest difference ")]
 open(f"{out}/sim_test.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY
