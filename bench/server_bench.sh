@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Server benchmark (a separate command, not a test). On one machine, in one run:
 #  1. unloaded latency, one target x 20 samples, DDPM-200 and DDIM-20 (one request in flight);
-#  2. saturation throughput (closed loop, 16 in flight) against the offline engine on the same
+#  2. saturation throughput (closed loop, 32 in flight: enough to fill both 320-row batches) against the offline engine on the same
 #     scenes and batch settings (equidiff_eval, same threads and max rows);
 #  3. p50/p90/p99 latency in open loop at about 10 %, 50 % and 90 % of the saturation rate.
 # usage: bench/server_bench.sh [weights] [dataset]   -> build/bench/server.md
@@ -25,7 +25,7 @@ echo "unloaded latency..." >&2
 $C --concurrency 1 --duration 10 --warmup 1 --json_out $out/unloaded_ddpm.json >/dev/null
 $C --concurrency 1 --duration 10 --warmup 1 --sampler ddim --ddim_steps 20 --json_out $out/unloaded_ddim.json >/dev/null
 echo "saturation..." >&2
-$C --concurrency 16 --duration 30 --warmup 5 --json_out $out/saturation.json >/dev/null
+$C --concurrency 32 --duration 30 --warmup 5 --json_out $out/saturation.json >/dev/null
 echo "offline engine, same scenes and batch settings..." >&2
 ./build/eval/equidiff_eval --weights "$weights" --data "$data" --max_scenes 200 --samples 20 --threads "$threads" \
   --json $out/offline.json >/dev/null 2>&1
@@ -46,7 +46,7 @@ lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server --compute_threads {thr
          "| measurement | value |", "| --- | --- |",
          f"| unloaded latency, 1 target x 20 samples, DDPM-200 (p50 / p99) | {u1['latency_ms']['p50']:.0f} / {u1['latency_ms']['p99']:.0f} ms |",
          f"| unloaded latency, 1 target x 20 samples, DDIM-20 (p50 / p99) | {u2['latency_ms']['p50']:.0f} / {u2['latency_ms']['p99']:.0f} ms |",
-         f"| saturation, DDPM-200, 16 in flight | {sat['requests_per_s']:.2f} scenes/s, {sat['samples_per_s']:.0f} samples/s |",
+         f"| saturation, DDPM-200, 32 in flight | {sat['requests_per_s']:.2f} scenes/s, {sat['samples_per_s']:.0f} samples/s |",
          f"| offline engine, same scenes, {threads} threads | {off['scenes'] / off['seconds']:.2f} scenes/s, {off_samples:.0f} samples/s |",
          f"| server / offline | {sat['samples_per_s'] / off_samples:.2f} |", "",
          "| open-loop load | requests/s | p50 ms | p90 ms | p99 ms | errors |", "| --- | --- | --- | --- | --- | --- |"]
