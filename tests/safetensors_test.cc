@@ -160,6 +160,30 @@ TEST_F(LoaderTest, BadOffsetsAndMetadata) {
   EXPECT_THAT(std::string(Load(Build(c, data_)).message()), HasSubstr("missing key 'channels'"));
 }
 
+// The fixture has GAT edge geometry (gat_edges 5). Weights written before the option existed
+// have no such key and no encoder.gat_e: they are the paper's GAT and must still load.
+TEST_F(LoaderTest, GatEdgeOption) {
+  auto with_config = [&](json h, auto&& edit) {
+    auto cfg = json::parse(h["__metadata__"]["config"].get<std::string>());
+    edit(cfg);
+    h["__metadata__"]["config"] = cfg.dump();
+    return h;
+  };
+  json old_style = with_config(header_, [](json& c) { c.erase("gat_edges"); c.erase("gat_heading_eps"); });
+  EXPECT_THAT(std::string(Load(Build(old_style, data_)).message()), HasSubstr("unexpected tensor 'encoder.gat_e'"));
+  old_style.erase("encoder.gat_e");
+  EXPECT_TRUE(Load(Build(old_style, data_)).ok());
+  json no_tensor = header_;
+  no_tensor.erase("encoder.gat_e");
+  EXPECT_THAT(std::string(Load(Build(no_tensor, data_)).message()), HasSubstr("missing tensor 'encoder.gat_e'"));
+  json bad = with_config(header_, [](json& c) { c["gat_edges"] = 3; });
+  EXPECT_THAT(std::string(Load(Build(bad, data_)).message()), HasSubstr("'gat_edges' must be 0 or 5, got 3"));
+  json ctx = with_config(header_, [](json& c) { c["variant"] = "equidiff-ctx"; });
+  EXPECT_THAT(std::string(Load(Build(ctx, data_)).message()), HasSubstr("'gat_edges' needs the GAT"));
+  json eps = with_config(header_, [](json& c) { c["gat_heading_eps"] = 0.0; });
+  EXPECT_THAT(std::string(Load(Build(eps, data_)).message()), HasSubstr("'gat_heading_eps' must be > 0"));
+}
+
 TEST_F(LoaderTest, RandomCorruptionNeverCrashes) {
   std::mt19937 gen(1);
   for (int i = 0; i < 300; ++i) {

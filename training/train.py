@@ -69,7 +69,7 @@ def main():
     if conf.get("init"):
         # Fine-tuning: start from exported (EMA) weights. Their config, future_scale included,
         # is kept: the network was trained to predict targets on that scale.
-        model, init_meta = weights.load(conf["init"])
+        model, init_meta = weights.load(conf["init"], conf.get("init_config"))
         mcfg = model.cfg
     else:
         mcfg = ModelConfig(**conf["model"])

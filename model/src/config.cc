@@ -29,6 +29,16 @@ absl::Status Read(const json& j, const char* key, T* out, std::set<std::string>*
   return absl::OkStatus();
 }
 
+// A key added after weights files were first shipped: absent means the default.
+template <typename T>
+absl::Status ReadOptional(const json& j, const char* key, T* out, std::set<std::string>* seen) {
+  if (!j.contains(key)) {
+    seen->insert(key);
+    return absl::OkStatus();
+  }
+  return Read(j, key, out, seen);
+}
+
 absl::Status Positive(const char* key, double v) {
   if (v > 0) return absl::OkStatus();
   return absl::InvalidArgumentError(absl::StrCat("config: '", key, "' must be > 0, got ", v));
@@ -66,6 +76,8 @@ absl::StatusOr<ModelConfig> ParseModelConfig(const std::string& json_text) {
   EQD_READ("speed_scale", speed_scale) EQD_READ("norm_eps", norm_eps)
   EQD_READ("layernorm_eps", layernorm_eps) EQD_READ("vnrelu_eps", vnrelu_eps)
   EQD_READ("min_speed", min_speed) EQD_READ("step_embed_dim", step_embed_dim)
+  if (auto s = ReadOptional(j, "gat_edges", &c.gat_edges, &seen); !s.ok()) return s;
+  if (auto s = ReadOptional(j, "gat_heading_eps", &c.gat_heading_eps, &seen); !s.ok()) return s;
 #undef EQD_READ
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!seen.count(it.key()))
@@ -88,6 +100,13 @@ absl::StatusOr<ModelConfig> ParseModelConfig(const std::string& json_text) {
                         {"speed_scale", c.speed_scale}, {"norm_eps", c.norm_eps},
                         {"step_embed_dim", c.step_embed_dim}, {"neighbour_radius", c.neighbour_radius}})
     if (auto s = Positive(key, v); !s.ok()) return s;
+  if (c.gat_edges != 0 && c.gat_edges != kGatEdgeFeatures)
+    return absl::InvalidArgumentError(absl::StrCat("config: 'gat_edges' must be 0 or ", kGatEdgeFeatures, ", got ", c.gat_edges));
+  if (c.gat_edges && c.variant == Variant::kNoGat)
+    return absl::InvalidArgumentError("config: 'gat_edges' needs the GAT, which variant 'equidiff-ctx' does not have");
+  if (auto s = Positive("gat_heading_eps", c.gat_heading_eps); !s.ok()) return s;
+  if (c.gat_edges && c.history_len < 6)
+    return absl::InvalidArgumentError("config: 'gat_edges' needs 'history_len' >= 6 (the heading is the last 1 s)");
   if (c.history_len < 2) return absl::InvalidArgumentError("config: 'history_len' must be >= 2");
   if (c.channels % c.heads)
     return absl::InvalidArgumentError("config: 'channels' must be divisible by 'heads'");

@@ -79,13 +79,43 @@ Matrix RunGru(const GruParams& g, const std::vector<Motion>& motions, int d, int
   return h.leftCols(v);
 }
 
+// Invariant geometry of every neighbour relative to the target (MODEL.md §2), one column each
+// after an all-zero column 0 for the target itself: [|r|, r.u, u x r] / length_scale and
+// [w.u, u x w] / offset_scale, with r the neighbour's position now relative to the target's, w
+// its last offset minus the target's, u the target's 1 s displacement over its safe norm.
+// Dot and cross products of vectors that rotate together do not change under a rotation.
+Matrix EdgeFeatures(const Scene& scene, const ModelConfig& cfg) {
+  const int n = static_cast<int>(scene.neighbours.size());
+  const auto& tg = scene.target;
+  const size_t last = tg.size() - 1;
+  const double dx = tg[last].x - tg[last - 5].x, dy = tg[last].y - tg[last - 5].y;
+  const double norm = std::sqrt(dx * dx + dy * dy + cfg.gat_heading_eps * cfg.gat_heading_eps);
+  const double ux = dx / norm, uy = dy / norm;
+  const double tvx = tg[last].x - tg[last - 1].x, tvy = tg[last].y - tg[last - 1].y;
+  Matrix e = Matrix::Zero(kGatEdgeFeatures, n + 1);
+  for (int j = 0; j < n; ++j) {
+    const auto& nb = scene.neighbours[j];
+    const size_t l = nb.size() - 1;
+    const double rx = nb[l].x - tg[last].x, ry = nb[l].y - tg[last].y;
+    const double wx = (nb[l].x - nb[l - 1].x) - tvx, wy = (nb[l].y - nb[l - 1].y) - tvy;
+    e(0, j + 1) = static_cast<float>(std::sqrt(rx * rx + ry * ry) / cfg.length_scale);
+    e(1, j + 1) = static_cast<float>((rx * ux + ry * uy) / cfg.length_scale);
+    e(2, j + 1) = static_cast<float>((ux * ry - uy * rx) / cfg.length_scale);
+    e(3, j + 1) = static_cast<float>((wx * ux + wy * uy) / cfg.offset_scale);
+    e(4, j + 1) = static_cast<float>((ux * wy - uy * wx) / cfg.offset_scale);
+  }
+  return e;
+}
+
 // One GAT layer on the star graph target <- {target} U neighbours (column 0 is the target).
-Vector RunGat(const GatParams& gat, const Matrix& h) {
+// `edges` (kGatEdgeFeatures x (1+N)) is used only when the GAT has edge weights.
+Vector RunGat(const GatParams& gat, const Matrix& h, const Matrix& edges) {
   const int d = static_cast<int>(h.rows()), n = static_cast<int>(h.cols());
   const int heads = static_cast<int>(gat.w.size());
   Vector agg = Vector::Zero(d);
   for (int p = 0; p < heads; ++p) {
     Matrix wh = gat.w[p] * h;  // D x (1+N)
+    if (!gat.e.empty()) wh.noalias() += gat.e[p] * edges;
     const float self = gat.a.row(p).head(d).dot(wh.col(0));
     Vector e(n);
     for (int j = 0; j < n; ++j) {
@@ -129,7 +159,11 @@ SceneContext AssembleContext(const ModelParams& p, const Scene& scene, const Age
   Matrix h(d, n + 1);  // column 0: the target
   h.col(0) = target.h;
   for (int j = 0; j < n; ++j) h.col(j + 1) = neighbours[j]->h;
-  ctx.c = cfg.variant == Variant::kNoGat ? Vector(h.col(0)) : RunGat(p.gat, h);
+  if (cfg.variant == Variant::kNoGat) {
+    ctx.c = h.col(0);
+  } else {
+    ctx.c = RunGat(p.gat, h, cfg.gat_edges ? EdgeFeatures(scene, cfg) : Matrix());
+  }
   ctx.history = target.offsets / static_cast<float>(cfg.offset_scale);
   ctx.last_offset = target.offsets.row(t - 1).transpose();
 

@@ -102,6 +102,13 @@ absl::StatusOr<ModelParams> BindModelParams(const SafetensorsFile& file, const M
           w->values.data() + static_cast<size_t>(h) * d * d, d, d));
     EQD_ASSIGN(p.gat.a, b.Mat("encoder.gat_a", cfg.gat_heads, 2 * d));
     EQD_ASSIGN(p.gat.b, b.Vec("encoder.gat_b", d));
+    if (cfg.gat_edges) {
+      const TensorData* e;
+      EQD_ASSIGN(e, b.Get("encoder.gat_e", {cfg.gat_heads, d, cfg.gat_edges}));
+      for (int h = 0; h < cfg.gat_heads; ++h)
+        p.gat.e.push_back(Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            e->values.data() + static_cast<size_t>(h) * d * cfg.gat_edges, d, cfg.gat_edges));
+    }
   }
   // Step embedding tau_k = step_out(SiLU(step_in(sinusoid(k)))), tabulated for every k.
   Matrix step_in_w, step_out_w;

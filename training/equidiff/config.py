@@ -10,6 +10,7 @@ VARIANTS = ("equidiff", "equidiff-ctx", "equidiff-eq")
 # What the diffusion runs on (MODEL.md §6-7): plain future offsets, or the residual of each
 # offset over the last history offset (constant velocity).
 PARAMETERISATIONS = ("offsets", "cv_residual")
+GAT_EDGE_FEATURES = 5
 
 
 @dataclasses.dataclass
@@ -38,6 +39,11 @@ class ModelConfig:
     vnrelu_eps: float = 1e-6
     min_speed: float = 0.1        # m/s below which the turning angle is 0
     step_embed_dim: int = 64
+    # Invariant geometry on the GAT's edges (MODEL.md §2): 0 = the paper's GAT, whose nodes carry
+    # only speed and turning history, so it cannot tell a leader 10 m ahead from a follower 40 m
+    # behind; GAT_EDGE_FEATURES = distance, longitudinal and lateral offset, relative velocity.
+    gat_edges: int = 0
+    gat_heading_eps: float = 1.0  # metres: safe norm of the target's 1 s displacement (heading)
 
     def validate(self):
         if self.variant not in VARIANTS:
@@ -46,6 +52,12 @@ class ModelConfig:
             raise ValueError(f"parameterisation must be one of {PARAMETERISATIONS}")
         if self.channels % self.heads:
             raise ValueError("channels must be divisible by heads")
+        if self.gat_edges not in (0, GAT_EDGE_FEATURES):
+            raise ValueError(f"gat_edges must be 0 or {GAT_EDGE_FEATURES}")
+        if self.gat_edges and self.variant == "equidiff-ctx":
+            raise ValueError("gat_edges needs the GAT (variant equidiff-ctx has none)")
+        if self.gat_edges and self.history_len < 6:
+            raise ValueError("gat_edges needs history_len >= 6 (the heading is the last 1 s)")
         if self.step_embed_dim % 2:
             raise ValueError("step_embed_dim must be even")
         return self

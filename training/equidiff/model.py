@@ -41,6 +41,27 @@ def motion_features(pos, length, cfg):
     return v, x, valid
 
 
+def edge_features(target, nbr_pos, cfg):
+    """Invariant geometry of each neighbour relative to the target (MODEL.md §2), positions
+    already relative to the target now: (B, N, 5) = [|r|, r·u, u×r] / length_scale and
+    [w·u, u×w] / offset_scale, with r the neighbour's position now, w its last offset minus the
+    target's, and u the target's 1 s displacement over its safe norm (u -> 0 when it stands)."""
+    d = target[:, -1] - target[:, -6]
+    u = d / torch.sqrt((d * d).sum(-1, keepdim=True) + cfg.gat_heading_eps ** 2)
+    u = u[:, None, :]
+    r = nbr_pos[:, :, -1]
+    w = (nbr_pos[:, :, -1] - nbr_pos[:, :, -2]) - (target[:, -1] - target[:, -2])[:, None, :]
+    dot = lambda a: (a * u).sum(-1)                          # noqa: E731
+    cross = lambda a: u[..., 0] * a[..., 1] - u[..., 1] * a[..., 0]   # noqa: E731
+    dist = torch.sqrt((r * r).sum(-1))
+    return torch.stack([dist / cfg.length_scale, dot(r) / cfg.length_scale, cross(r) / cfg.length_scale,
+                        dot(w) / cfg.offset_scale, cross(w) / cfg.offset_scale], -1)
+
+
+def mask_with_self(mask):
+    return torch.cat([torch.ones_like(mask[:, :1]), mask], 1)
+
+
 class ContextEncoder(nn.Module):
     """GRU per vehicle + one-layer GAT on the star graph (rotation invariant)."""
 
@@ -54,6 +75,9 @@ class ContextEncoder(nn.Module):
             self.gat_w = nn.Parameter(torch.randn(p, d, d) / math.sqrt(d))
             self.gat_a = nn.Parameter(torch.randn(p, 2 * d) / math.sqrt(2 * d))
             self.gat_b = nn.Parameter(torch.zeros(d))
+            if cfg.gat_edges:
+                # Zero at start: the GAT begins as the paper's, so paper-GAT weights fine-tune into it.
+                self.gat_e = nn.Parameter(torch.zeros(p, d, cfg.gat_edges))
 
     def run_gru(self, x, valid):
         """x (M, T, 2), valid (M, T): sequences aligned at the end; an inactive step keeps h."""
@@ -62,20 +86,23 @@ class ContextEncoder(nn.Module):
             h = torch.where(valid[:, t:t + 1], self.gru(x[:, t], h), h)
         return h
 
-    def gat(self, h0, hn, mask):
+    def gat(self, h0, hn, mask, edges):
         nodes = torch.cat([h0.unsqueeze(1), hn], 1)              # (B, 1+N, D)
         wh = torch.einsum("pde,bne->bpnd", self.gat_w, nodes)     # (B, P, 1+N, D)
+        if self.cfg.gat_edges:                                    # the target's own edge is 0
+            e_all = torch.cat([edges.new_zeros(edges.shape[0], 1, edges.shape[2]), edges], 1)
+            wh = wh + torch.einsum("pdg,bng->bpnd", self.gat_e, e_all * mask_with_self(mask)[..., None])
         d = self.cfg.hidden_dim
         e = (wh[:, :, :1] * self.gat_a[None, :, None, :d]).sum(-1) + \
             (wh * self.gat_a[None, :, None, d:]).sum(-1)           # (B, P, 1+N)
         e = F.leaky_relu(e, 0.2)
-        full = torch.cat([torch.ones_like(mask[:, :1]), mask], 1)
+        full = mask_with_self(mask)
         e = e.masked_fill(~full.unsqueeze(1), float("-inf"))
         alpha = torch.softmax(e, -1)
         agg = (alpha.unsqueeze(-1) * wh).sum(2).mean(1)
         return F.elu(agg + self.gat_b)
 
-    def forward(self, tgt_x, tgt_valid, nbr_x, nbr_valid, nbr_mask):
+    def forward(self, tgt_x, tgt_valid, nbr_x, nbr_valid, nbr_mask, edges):
         b = nbr_mask.shape[0]
         # Only real neighbours go through the GRU (padding slots would be most of the work).
         xs = torch.cat([tgt_x, nbr_x[nbr_mask]], 0)
@@ -84,7 +111,7 @@ class ContextEncoder(nn.Module):
         h0 = h[:b]
         hn = h.new_zeros(*nbr_mask.shape, h.shape[-1])
         hn[nbr_mask] = h[b:]
-        c = h0 if self.cfg.variant == "equidiff-ctx" else self.gat(h0, hn, nbr_mask)
+        c = h0 if self.cfg.variant == "equidiff-ctx" else self.gat(h0, hn, nbr_mask, edges)
         return c, hn
 
 
@@ -127,7 +154,8 @@ class EquiDiff(nn.Module):
         tgt_v, tgt_x, tgt_valid = motion_features(target, tgt_len, cfg)
         nbr_v, nbr_x, nbr_valid = motion_features(nbr_pos, nbr_len, cfg)
         nbr_mask = nbr_len > 0
-        c, hn = self.encoder(tgt_x, tgt_valid, nbr_x, nbr_valid, nbr_mask)
+        edges = edge_features(target, nbr_pos, cfg) if cfg.gat_edges else None
+        c, hn = self.encoder(tgt_x, tgt_valid, nbr_x, nbr_valid, nbr_mask, edges)
         rel = nbr_pos[:, :, -1:, :] / cfg.length_scale
         feats = torch.cat([rel, nbr_v / cfg.offset_scale], 2)          # (B, N, T+1, 2)
         feats = torch.sigmoid(self.mem_gate(hn)).unsqueeze(-1) * feats

@@ -21,7 +21,7 @@ SEED = 20231012
 
 def fixture_config():
     return ModelConfig(hidden_dim=32, channels=32, blocks=2, heads=4, gat_heads=4,
-                       max_neighbours=8, parameterisation="cv_residual", future_scale=0.5)
+                       max_neighbours=8, parameterisation="cv_residual", future_scale=0.5, gat_edges=5)
 
 
 def randomise(model, gen):

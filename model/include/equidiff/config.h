@@ -11,6 +11,8 @@ namespace equidiff {
 enum class Variant { kEquiDiff, kNoGat /* EquiDiff-Ctx */, kFlat /* EquiDiff-Eq */ };
 enum class Parameterisation { kOffsets, kCvResidual };
 
+inline constexpr int kGatEdgeFeatures = 5;
+
 struct ModelConfig {
   Variant variant = Variant::kEquiDiff;
   int hidden_dim = 128;  // D
@@ -36,6 +38,11 @@ struct ModelConfig {
   double vnrelu_eps = 1e-6;
   double min_speed = 0.1;
   int step_embed_dim = 64;
+  // Invariant edge geometry in the GAT (MODEL.md §2): 0 = the paper's GAT, kGatEdgeFeatures =
+  // distance, longitudinal and lateral offset, relative velocity of each neighbour. Optional in
+  // the file (weights written before it existed are the paper's GAT).
+  int gat_edges = 0;
+  double gat_heading_eps = 1.0;  // metres: safe norm of the target's 1 s displacement
 
   int history_offsets() const { return history_len - 1; }
   int input_rows() const { return future_len + history_offsets(); }

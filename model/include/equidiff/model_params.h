@@ -25,6 +25,7 @@ struct GatParams {
   std::vector<Matrix> w;  // P matrices D x D
   Matrix a;               // P x 2D
   Vector b;               // D
+  std::vector<Matrix> e;  // P matrices D x kGatEdgeFeatures; empty without edge geometry
 };
 
 // A linear map of u = [c; tau_k]: split so the scene half is applied once per scene and the
