@@ -15,6 +15,11 @@ E="./build/eval/equidiff_eval --weights $weights --data $data --max_scenes $scen
 $E --json $out/real_test_ddpm.json
 $E --rotate --json $out/real_test_ddpm_rotated.json
 for s in 10 20 50; do $E --sampler ddim --ddim_steps $s --json $out/real_test_ddim$s.json; done
+# The PyTorch evaluator on the same weights, scenes and noise (40 scenes, DDIM-10).
+./build/eval/equidiff_eval --weights "$weights" --data $data --max_scenes 40 --sampler ddim --ddim_steps 10 \
+  --threads 1 --json build/cross_check_real_cpp.json >/dev/null
+/usr/bin/python3 training/evaluate.py --weights "$weights" --data $data --max_scenes 40 --sampler ddim --ddim_steps 10 \
+  --compare build/cross_check_real_cpp.json 2>/dev/null | tail -1 > build/cross_check_real.txt
 /usr/bin/python3 - "$out" "$scenes" <<'PY'
 import json, sys
 out, scenes = sys.argv[1], sys.argv[2]
@@ -43,6 +48,8 @@ for name, key in (("DDPM-200", "real_test_ddpm"), ("DDIM-50", "real_test_ddim50"
     x = ld(key)
     lines.append(f"| {name} | {x['equidiff']['mean_of_samples']['rmse'][4]:.2f} | {x['equidiff']['one_sample']['rmse'][4]:.2f} | "
                  f"{x['ms_per_scene_per_thread']:.0f} |")
+lines += ["", "Evaluator cross-check (these weights, 40 scenes, DDIM-10): PyTorch vs C++ "
+          + open("build/cross_check_real.txt").read().strip().replace("largest difference to the C++ evaluator: ", "largest difference ")]
 open(f"{out}/real_test.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The simulated test set's tables of the README (docs/results/sim_test*): the shipped weights
 # with the C++ evaluator (DDPM-200, the rotated test), and the ablation runs EquiDiff /
-# EquiDiff-Ctx / EquiDiff-Eq (training/configs/sim_c64_*.json). EquiDiff-Eq runs in the PyTorch
+# EquiDiff-Ctx / EquiDiff-Eq, and EquiDiff with the paper's GAT (training/configs/sim_c64_*.json). EquiDiff-Eq runs in the PyTorch
 # evaluator (the C++ engine implements the equivariant variants only), so the ablation rows all
 # use the same scenes and the same noise streams (seed + scene, sample) in both evaluators.
-# usage: scripts/evaluate_sim.sh [all|shipped|ablations] [shipped-weights] [scenes] [ablation-scenes]
-# (shipped / ablations: run only that part's evaluations; the tables are written from what exists)
+# usage: scripts/evaluate_sim.sh [all|shipped|ablations|tables] [shipped-weights] [scenes] [ablation-scenes]
+# (shipped / ablations: run only that part's evaluations; tables: none; the tables are then
+# written from the JSON that exists)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 part=${1:-all}
@@ -18,15 +19,19 @@ data=build/datasets/sim-test.safetensors
 [ -f "$data" ] || { echo "$data is missing: run scripts/simulate.sh" >&2; exit 1; }
 cmake --build build -j"$(nproc)" --target equidiff_eval_tool >/dev/null
 E="./build/eval/equidiff_eval --data $data --threads ${EVAL_THREADS:-$(nproc)}"
-if [ "$part" != ablations ]; then
+if [ "$part" = all ] || [ "$part" = shipped ]; then
 $E --weights "$weights" --max_scenes "$scenes" --json $out/sim_test_ddpm.json
 $E --weights "$weights" --max_scenes "$scenes" --rotate --json $out/sim_test_ddpm_rotated.json
 fi
-if [ "$part" != shipped ]; then
-for v in equidiff equidiff-ctx; do
+if [ "$part" = all ] || [ "$part" = ablations ]; then
+for v in equidiff equidiff-paper-gat equidiff-ctx; do
   $E --weights "build/runs/sim_c64_$v/ema.safetensors" --max_scenes "$ab_scenes" --json "$out/sim_ablation_$v.json"
 done
 $E --weights build/runs/sim_c64_equidiff/ema.safetensors --max_scenes "$ab_scenes" --rotate --json "$out/sim_ablation_equidiff_rotated.json"
+# The C++-evaluable rows once more on the shipped model's 1000 scenes: is the ordering robust?
+for v in equidiff equidiff-paper-gat equidiff-ctx; do
+  $E --weights "build/runs/sim_c64_$v/ema.safetensors" --max_scenes "$scenes" --json "$out/sim_ablation_${v}_${scenes}.json"
+done
 for r in "" "--rotate"; do
   $py training/evaluate.py --weights build/runs/sim_c64_equidiff-eq/ema.safetensors --data "$data" \
     --max_scenes "$ab_scenes" $r --json "$out/sim_ablation_equidiff-eq${r:+_rotated}.json" >/dev/null
@@ -65,10 +70,19 @@ lines += [f"Ablations: C = D = 64, the same training data (simulated train split
           "test scenes, 20 samples, DDPM-200, the same scenes and noise for every row.", ""] + head
 lines += [f"| CV, last 0.2 s displacement | {f(a['cv_last_displacement']['rmse'])} | | | | |"]
 for name, key in (("EquiDiff", "sim_ablation_equidiff"), ("EquiDiff, every scene rotated", "sim_ablation_equidiff_rotated"),
+                  ("EquiDiff, the paper's GAT (no edge geometry)", "sim_ablation_equidiff-paper-gat"),
                   ("EquiDiff-Ctx (no GAT)", "sim_ablation_equidiff-ctx"),
                   ("EquiDiff-Eq (no equivariance; PyTorch evaluator)", "sim_ablation_equidiff-eq"),
                   ("EquiDiff-Eq, every scene rotated (PyTorch evaluator)", "sim_ablation_equidiff-eq_rotated")):
     lines += rows(name, ld(key))
+import glob
+wide = sorted(glob.glob(f"{out}/sim_ablation_equidiff_[0-9]*.json"))
+if wide:
+    n = wide[-1].rsplit("_", 1)[1][:-5]
+    lines += ["", f"The same ablation weights on {n} test scenes (the shipped model's), mean of 20, RMSE 4 s / 5 s, minFDE_20:", ""]
+    for name, key in (("EquiDiff", "equidiff"), ("EquiDiff, the paper's GAT", "equidiff-paper-gat"), ("EquiDiff-Ctx", "equidiff-ctx")):
+        e = eqd(ld(f"sim_ablation_{key}_{n}"))
+        lines.append(f"- {name}: {e['mean_of_samples']['rmse'][3]:.2f} / {e['mean_of_samples']['rmse'][4]:.2f} m, minFDE {e['min_fde']:.2f}")
 lines += ["", "Evaluator cross-check (ablation EquiDiff weights, 40 scenes, DDIM-10): PyTorch vs C++ "
           + open("build/cross_check.txt").read().strip().replace("largest difference to the C++ evaluator: ", "largest difference ")]
 open(f"{out}/sim_test.md", "w").write("\n".join(lines) + "\n")
