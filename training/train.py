@@ -43,7 +43,10 @@ def loss_fn(model, batch, abar, gen):
 
 @torch.no_grad()
 def validate(model, ds, n, samples, steps):
-    idx = torch.arange(min(n, len(ds)))
+    # Evenly spread over the split, as the evaluator picks scenes: the split is sorted by vehicle,
+    # and its first 200 samples are a single vehicle's.
+    n = min(n, len(ds))
+    idx = torch.tensor([i * len(ds) // n for i in range(n)])
     target, nbr_pos, nbr_len, future = ds.batch(idx)
     out = sampler.sample(model, target, nbr_pos, nbr_len, samples, 0, sampler.make_schedule(model.cfg, "ddim", steps))
     err = (out.mean(1) - future).norm(dim=-1)                    # (B, T_f)
