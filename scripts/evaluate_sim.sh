@@ -43,7 +43,7 @@ $py training/evaluate.py --weights build/runs/sim_c64_equidiff/ema.safetensors -
   --sampler ddim --ddim_steps 10 --compare build/cross_check_cpp.json | tail -1 > build/cross_check.txt
 fi
 [ "$part" = shipped ] && exit 0
-$py - "$out" <<'PY'
+$py - "$out" "$scenes" <<'PY'
 import json, sys
 out = sys.argv[1]
 ld = lambda n: json.load(open(f"{out}/{n}.json"))
@@ -75,10 +75,9 @@ for name, key in (("EquiDiff", "sim_ablation_equidiff"), ("EquiDiff, every scene
                   ("EquiDiff-Eq (no equivariance; PyTorch evaluator)", "sim_ablation_equidiff-eq"),
                   ("EquiDiff-Eq, every scene rotated (PyTorch evaluator)", "sim_ablation_equidiff-eq_rotated")):
     lines += rows(name, ld(key))
-import glob
-wide = sorted(glob.glob(f"{out}/sim_ablation_equidiff_[0-9]*.json"))
-if wide:
-    n = wide[-1].rsplit("_", 1)[1][:-5]
+import os
+n = sys.argv[2]
+if os.path.exists(f"{out}/sim_ablation_equidiff_{n}.json"):
     lines += ["", f"The same ablation weights on {n} test scenes (the shipped model's), mean of 20, RMSE 4 s / 5 s, minFDE_20:", ""]
     for name, key in (("EquiDiff", "equidiff"), ("EquiDiff, the paper's GAT", "equidiff-paper-gat"), ("EquiDiff-Ctx", "equidiff-ctx")):
         e = eqd(ld(f"sim_ablation_{key}_{n}"))

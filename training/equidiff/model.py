@@ -58,10 +58,6 @@ def edge_features(target, nbr_pos, cfg):
                         dot(w) / cfg.offset_scale, cross(w) / cfg.offset_scale], -1)
 
 
-def mask_with_self(mask):
-    return torch.cat([torch.ones_like(mask[:, :1]), mask], 1)
-
-
 class ContextEncoder(nn.Module):
     """GRU per vehicle + one-layer GAT on the star graph (rotation invariant)."""
 
@@ -89,14 +85,14 @@ class ContextEncoder(nn.Module):
     def gat(self, h0, hn, mask, edges):
         nodes = torch.cat([h0.unsqueeze(1), hn], 1)              # (B, 1+N, D)
         wh = torch.einsum("pde,bne->bpnd", self.gat_w, nodes)     # (B, P, 1+N, D)
-        if self.cfg.gat_edges:                                    # the target's own edge is 0
+        if self.cfg.gat_edges:   # the target's own edge is 0; padding slots are masked out below
             e_all = torch.cat([edges.new_zeros(edges.shape[0], 1, edges.shape[2]), edges], 1)
-            wh = wh + torch.einsum("pdg,bng->bpnd", self.gat_e, e_all * mask_with_self(mask)[..., None])
+            wh = wh + torch.einsum("pdg,bng->bpnd", self.gat_e, e_all)
         d = self.cfg.hidden_dim
         e = (wh[:, :, :1] * self.gat_a[None, :, None, :d]).sum(-1) + \
             (wh * self.gat_a[None, :, None, d:]).sum(-1)           # (B, P, 1+N)
         e = F.leaky_relu(e, 0.2)
-        full = mask_with_self(mask)
+        full = torch.cat([torch.ones_like(mask[:, :1]), mask], 1)
         e = e.masked_fill(~full.unsqueeze(1), float("-inf"))
         alpha = torch.softmax(e, -1)
         agg = (alpha.unsqueeze(-1) * wh).sum(2).mean(1)
