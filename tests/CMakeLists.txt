@@ -96,3 +96,15 @@ if(DEBIAN_PYTHON)
     message(STATUS "python3-grpcio or grpc_python_plugin missing: Python example client test skipped")
   endif()
 endif()
+
+# Every command-line tool's --help lists its own flags with their meaning.
+function(equidiff_help_test target flags)
+  add_test(NAME ${target}_help
+    COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
+endfunction()
+equidiff_help_test(equidiff_server
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level")
+equidiff_help_test(equidiff_client
+  "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out")
+equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name")
+equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride")

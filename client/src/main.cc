@@ -13,6 +13,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "equidiff/data/dataset_io.h"
@@ -239,6 +241,10 @@ int Health() {
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("equidiff_client predict|stream|load|health [flags]");
+  // absl's --help lists only flags defined in a file named after the binary; ours live in main.cc.
+  absl::FlagsUsageConfig usage;
+  usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "client/src/main.cc"); };
+  absl::SetFlagsUsageConfig(usage);
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   const std::string cmd = args.size() > 1 ? args[1] : "";
   if (cmd == "predict") return Predict(false);

@@ -7,6 +7,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
 #include "inference_server.h"
 #include "spdlog/spdlog.h"
 
@@ -25,7 +27,11 @@ ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requ
 ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage("EquiDiff gRPC inference server");
+  absl::SetProgramUsageMessage("EquiDiff gRPC inference server. usage: equidiff_server [--weights W] [--address A] [flags]");
+  // absl's --help lists only flags defined in a file named after the binary; ours live in main.cc.
+  absl::FlagsUsageConfig usage;
+  usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "server/src/main.cc"); };
+  absl::SetFlagsUsageConfig(usage);
   absl::ParseCommandLine(argc, argv);
   spdlog::set_level(spdlog::level::from_str(absl::GetFlag(FLAGS_log_level)));
   // Block the shutdown signals in every thread; one thread waits for them.
