@@ -1,4 +1,4 @@
-// SO(2) equivariance of the C++ engine (MODEL.md §5): for a rotation R of the scene,
+// SO(2) equivariance of the C++ engine (docs/model.md#equivariance): for a rotation R of the scene,
 // the context is unchanged, eps(Y R, k; scene R) = eps(Y, k; scene) R, and a full 200-step
 // DDPM sample of the rotated scene with rotated noise is the rotated sample.
 // The scenes are centred at the origin so that float32 rounding of world coordinates (not

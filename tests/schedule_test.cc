@@ -1,4 +1,4 @@
-// Schedules against their closed forms (MODEL.md §6).
+// Schedules against their closed forms (docs/model.md#diffusion).
 #include <cmath>
 
 #include "equidiff/schedule.h"

@@ -4,7 +4,7 @@
 Compares, with one definition for both (positions at 5 Hz, the rate the model sees):
 speed, longitudinal acceleration and lateral speed distributions, the lane-change rate, and the
 constant-velocity RMSE at 1-5 s on the built dataset samples (the last 0.2 s displacement as
-velocity, as DATA.md defines it). Writes a markdown report and PNG plots.
+velocity, as docs/evaluation.md#metrics defines it). Writes a markdown report and PNG plots.
 
 usage: calibrate.py --real REAL.txt --real_dataset REAL-train.safetensors
                     --sim NAME=NGSIM.txt=DATASET.safetensors [...] --out_md FILE --out_png_dir DIR

@@ -43,7 +43,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   std::filesystem::create_directories(out);
-  equidiff::ModelConfig cfg;  // history/future lengths, radius and neighbour count of MODEL.md
+  equidiff::ModelConfig cfg;  // history/future lengths, radius and neighbour count of docs/model.md#scene
   equidiff::data::BuildOptions opts;
   opts.sample_stride = absl::GetFlag(FLAGS_sample_stride);
   const std::string split_rule = absl::GetFlag(FLAGS_split);

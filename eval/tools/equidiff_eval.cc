@@ -1,5 +1,5 @@
 // equidiff_eval: evaluates a weights file on a dataset file with the C++ engine (the code path
-// the server runs): every metric of DATA.md for EquiDiff and the two constant-velocity
+// the server runs): every metric of docs/evaluation.md for EquiDiff and the two constant-velocity
 // baselines on the same samples; --rotate turns every scene (and its noise) by a random angle
 // about the target. Writes JSON and a markdown table; shows progress.
 #include <chrono>

@@ -79,7 +79,7 @@ Matrix RunGru(const GruParams& g, const std::vector<Motion>& motions, int d, int
   return h.leftCols(v);
 }
 
-// Invariant geometry of every neighbour relative to the target (MODEL.md §2), one column each
+// Invariant geometry of every neighbour relative to the target (docs/model.md#gat-edge-geometry), one column each
 // after an all-zero column 0 for the target itself: [|r|, r.u, u x r] / length_scale and
 // [w.u, u x w] / offset_scale, with r the neighbour's position now relative to the target's, w
 // its last offset minus the target's, u the target's 1 s displacement over its safe norm.

@@ -102,7 +102,7 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
     t.id = req.agents(ti).id();
     t.scene.target = tracks[ti];
     t.ref.agent = ti;
-    // A vehicle seen only "now" has no motion to encode: not a neighbour (MODEL.md §1 note).
+    // A vehicle seen only "now" has no motion to encode: not a neighbour (docs/model.md#scene).
     std::vector<std::vector<Point>> candidates;
     std::vector<int> agent_of;
     for (int j = 0; j < n; ++j)

@@ -5,9 +5,9 @@ import json
 
 FORMAT_VERSION = 1
 
-# Variants (MODEL.md §2 and §5): the full model and the paper's two ablations.
+# Variants (docs/model.md#variants): the full model and the paper's two ablations.
 VARIANTS = ("equidiff", "equidiff-ctx", "equidiff-eq")
-# What the diffusion runs on (MODEL.md §6-7): plain future offsets, or the residual of each
+# What the diffusion runs on (docs/model.md#parameterisation): plain future offsets, or the residual of each
 # offset over the last history offset (constant velocity).
 PARAMETERISATIONS = ("offsets", "cv_residual")
 GAT_EDGE_FEATURES = 5
@@ -39,7 +39,7 @@ class ModelConfig:
     vnrelu_eps: float = 1e-6
     min_speed: float = 0.1        # m/s below which the turning angle is 0
     step_embed_dim: int = 64
-    # Invariant geometry on the GAT's edges (MODEL.md §2): 0 = the paper's GAT, whose nodes carry
+    # Invariant geometry on the GAT's edges (docs/model.md#gat-edge-geometry): 0 = the paper's GAT, whose nodes carry
     # only speed and turning history, so it cannot tell a leader 10 m ahead from a follower 40 m
     # behind; GAT_EDGE_FEATURES = distance, longitudinal and lateral offset, relative velocity.
     gat_edges: int = 0

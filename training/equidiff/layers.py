@@ -1,4 +1,4 @@
-"""Vector-neuron layers (MODEL.md §5). A vector feature is a (..., C, 2) tensor: one 2-D vector
+"""Vector-neuron layers (docs/model.md#denoiser). A vector feature is a (..., C, 2) tensor: one 2-D vector
 per channel. Learned maps mix channels only and have no bias, so V R maps to f(V) R."""
 import math
 

@@ -1,4 +1,4 @@
-"""EquiDiff (MODEL.md §1-5): context encoder, neighbour memory tokens and the denoiser.
+"""EquiDiff (docs/model.md): context encoder, neighbour memory tokens and the denoiser.
 
 Scenes come in as padded batches:
   target   (B, T_h, 2)      world-frame positions, oldest first, last = now
@@ -16,7 +16,7 @@ from .layers import FlatBlock, VNBlock, VNLinear
 
 def sinusoid(k, dim):
     half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float64) / half)
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float64, device=k.device) / half)
     arg = k.to(torch.float64).unsqueeze(-1) * freqs
     return torch.cat([torch.sin(arg), torch.cos(arg)], -1).to(torch.float32)
 
@@ -42,7 +42,7 @@ def motion_features(pos, length, cfg):
 
 
 def edge_features(target, nbr_pos, cfg):
-    """Invariant geometry of each neighbour relative to the target (MODEL.md §2), positions
+    """Invariant geometry of each neighbour relative to the target (docs/model.md#gat-edge-geometry), positions
     already relative to the target now: (B, N, 5) = [|r|, r·u, u×r] / length_scale and
     [w·u, u×w] / offset_scale, with r the neighbour's position now, w its last offset minus the
     target's, and u the target's 1 s displacement over its safe norm (u -> 0 when it stands)."""

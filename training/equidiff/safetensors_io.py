@@ -1,4 +1,4 @@
-"""Minimal safetensors reader and writer (MODEL.md §8): 8-byte little-endian header length,
+"""Minimal safetensors reader and writer (docs/model.md#weights-file): 8-byte little-endian header length,
 a JSON header, then raw little-endian float32 row-major tensors. Debian ships no safetensors
 package for Python, and the format is small enough to write exactly."""
 import json

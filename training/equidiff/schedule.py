@@ -1,4 +1,4 @@
-"""Diffusion schedules (MODEL.md §6). Every sampler iteration is written as
+"""Diffusion schedules (docs/model.md#diffusion). Every sampler iteration is written as
 x <- A x + B eps_hat + sigma z, so DDPM and DDIM share one update rule in both implementations.
 Coefficients are computed in float64 and applied in float32, as the C++ engine does."""
 import dataclasses

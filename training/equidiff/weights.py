@@ -1,4 +1,4 @@
-"""Export / import of EquiDiff weights in the safetensors layout of MODEL.md §8."""
+"""Export / import of EquiDiff weights in the safetensors layout of docs/model.md#weights-file."""
 import json
 
 from . import safetensors_io

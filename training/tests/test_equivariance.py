@@ -1,4 +1,4 @@
-"""The PyTorch twin is SO(2)-equivariant (MODEL.md §5): rotate the scene and the noisy future,
+"""The PyTorch twin is SO(2)-equivariant (docs/model.md#equivariance): rotate the scene and the noisy future,
 and the denoiser output rotates with them while the context stays the same."""
 import math
 

@@ -1,4 +1,4 @@
-"""The GAT's edge geometry (MODEL.md §2, config gat_edges): invariant features, and weights
+"""The GAT's edge geometry (docs/model.md#gat-edge-geometry, config gat_edges): invariant features, and weights
 trained without it fine-tune into it from the same function."""
 import math
 

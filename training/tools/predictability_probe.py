@@ -5,7 +5,7 @@ regressor learns directly).
 
 Everything is expressed in the target's heading frame (x along its mean velocity over the last
 1 s), so the regressors need not learn rotation. Rows:
-  cv_last, cv_mean_1s   the two CV baselines of DATA.md
+  cv_last, cv_mean_1s   the two CV baselines of docs/evaluation.md
   ridge_own             ridge regression on the target's 14 history offsets
   mlp_own               MLP on the same
   mlp_own_nbrs          MLP on the target's offsets + the nearest K neighbours (relative position

@@ -1,4 +1,4 @@
-// Model configuration (MODEL.md §7-8): every number the forward pass needs. It travels in
+// Model configuration (docs/model.md#configuration): every number the forward pass needs. It travels in
 // the weights file's metadata, so the engine always builds the model that was trained.
 #pragma once
 
@@ -38,7 +38,7 @@ struct ModelConfig {
   double vnrelu_eps = 1e-6;
   double min_speed = 0.1;
   int step_embed_dim = 64;
-  // Invariant edge geometry in the GAT (MODEL.md §2): 0 = the paper's GAT, kGatEdgeFeatures =
+  // Invariant edge geometry in the GAT (docs/model.md#gat-edge-geometry): 0 = the paper's GAT, kGatEdgeFeatures =
   // distance, longitudinal and lateral offset, relative velocity of each neighbour. Optional in
   // the file (weights written before it existed are the paper's GAT).
   int gat_edges = 0;

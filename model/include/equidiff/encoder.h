@@ -1,4 +1,4 @@
-// Context encoder and neighbour memory tokens (MODEL.md §2 and §4): everything about a scene
+// Context encoder and neighbour memory tokens (docs/model.md#context-encoder and #memory-tokens): everything about a scene
 // that does not depend on the sample or the diffusion step, computed once per scene.
 #pragma once
 

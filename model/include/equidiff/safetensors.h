@@ -1,7 +1,7 @@
 // Reads a safetensors file (8-byte little-endian header length, JSON header, raw data) and
 // validates it completely before anything uses it: header bounds, JSON, dtype, shape vs byte
 // count, offsets inside the data region, no overlaps. Every failure names the tensor or the
-// byte offset. Only float32 tensors are accepted (MODEL.md §8).
+// byte offset. Only float32 tensors are accepted (docs/model.md#weights-file).
 #pragma once
 
 #include <cstdint>

@@ -1,4 +1,4 @@
-// The model's input (MODEL.md §1): a target's 15-point history and its neighbours' histories,
+// The model's input (docs/model.md#scene): a target's 15-point history and its neighbours' histories,
 // in any world frame, at 0.2 s spacing, all ending "now". Positions are double so that large
 // world coordinates (UTM, state plane) lose nothing before the scene is centred on the target.
 #pragma once

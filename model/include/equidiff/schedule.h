@@ -1,4 +1,4 @@
-// Diffusion schedules (MODEL.md §6). Every sampler iteration i is x <- a_i x + b_i eps_hat +
+// Diffusion schedules (docs/model.md#diffusion). Every sampler iteration i is x <- a_i x + b_i eps_hat +
 // sigma_i z with the denoiser called at step timesteps[i], so DDPM and DDIM run through the
 // same loop. Coefficients are computed in double and applied in float, as in the twin.
 #pragma once

@@ -1,4 +1,4 @@
-// Turns one NGSIM period (rows of one file) into model samples (DATA.md "Samples"):
+// Turns one NGSIM period (rows of one file) into model samples (docs/data.md#samples):
 // 10 Hz -> 5 Hz (even frames), 15 history + 25 future points all present, neighbours chosen by
 // the same SelectNeighbours the server uses, and the vehicle-id split (70 / 10 / 20 % of the
 // period's largest id). Samples whose window has a gap inside the track are dropped and counted.

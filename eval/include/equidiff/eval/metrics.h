@@ -1,4 +1,4 @@
-// Evaluation metrics of DATA.md, accumulated over test samples: RMSE at 1..5 s (CS-LSTM
+// Evaluation metrics of docs/evaluation.md#metrics, accumulated over test samples: RMSE at 1..5 s (CS-LSTM
 // definition) for a one-sample and a mean-of-N point estimate, mean L2, minADE/minFDE over the
 // N samples, miss rate (best final error > 2 m), and the NLL of the ground truth under a
 // Gaussian KDE of the samples. Also the constant-velocity baselines on the same samples.
