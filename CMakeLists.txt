@@ -13,6 +13,12 @@ option(EQUIDIFF_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanit
 option(EQUIDIFF_BUILD_TESTS "Build the test suite" ON)
 option(EQUIDIFF_BUILD_BENCH "Build the benchmarks" ON)
 
+# ccache, where installed, makes rebuilds in several build folders (Release, sanitizers) cheap.
+find_program(EQUIDIFF_CCACHE ccache)
+if(EQUIDIFF_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${EQUIDIFF_CCACHE})
+endif()
+
 if(EQUIDIFF_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -1,5 +1,5 @@
 # Evaluation: metrics of docs/evaluation.md and the evaluator tool, on the C++ engine.
-add_library(equidiff_eval src/metrics.cc)
+add_library(equidiff_eval src/metrics.cc src/scene_errors.cc)
 target_include_directories(equidiff_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(equidiff_eval PUBLIC equidiff_model nlohmann_json::nlohmann_json)
 

@@ -45,6 +45,11 @@ endif()
 # EQUIDIFF_NGSIM_SUBSET given to cmake).
 set(EQUIDIFF_NGSIM_SUBSET "${CMAKE_SOURCE_DIR}/../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt"
     CACHE FILEPATH "the real NGSIM US-101 subset")
+# The evaluator's protocol statistics (intervals over vehicles, heading frame, averaging term).
+add_executable(scene_errors_test scene_errors_test.cc)
+target_link_libraries(scene_errors_test PRIVATE equidiff_eval GTest::gtest GTest::gtest_main)
+add_test(NAME scene_errors_test COMMAND scene_errors_test)
+
 foreach(t ngsim_reader_test sample_builder_test)
   add_executable(${t} ${t}.cc)
   target_link_libraries(${t} PRIVATE equidiff_data GTest::gtest GTest::gmock GTest::gtest_main)

@@ -1,5 +1,7 @@
 // Scene builder invariants on the real subset: lengths, 0.2 s spacing, radius, nearest 32,
 // vehicle-disjoint splits, no future in any history; and the dataset file round trip.
+#include <array>
+#include <climits>
 #include <cmath>
 #include <map>
 #include <set>
@@ -107,6 +109,42 @@ TEST_F(BuilderTest, SplitsAreVehicleDisjointAndFollowTheRule) {
     ++count[static_cast<int>(s.split)];
   }
   for (int c : count) EXPECT_GT(c, 0);
+}
+
+// The time split (docs/data.md): train, gap, val, gap, test, and no window of one part shares a
+// frame with a window of another or comes within the gap of it.
+TEST_F(BuilderTest, TimeSplitKeepsPartsApartByTheGap) {
+  BuildOptions o;
+  o.split_rule = SplitRule::kTime;
+  BuildStats st;
+  const std::vector<Sample> timed = BuildSamples(*rows_, ModelConfig{}, o, &st);
+  EXPECT_EQ(st.samples + st.dropped_time_gap, stats_.samples);  // every window is kept or counted
+  EXPECT_GT(st.dropped_time_gap, 0);
+  const ModelConfig cfg;
+  const int32_t before = (cfg.history_len - 1) * o.frame_step, after = cfg.future_len * o.frame_step;
+  std::array<int32_t, 3> first{INT32_MAX, INT32_MAX, INT32_MAX}, last{INT32_MIN, INT32_MIN, INT32_MIN};
+  for (const Sample& s : timed) {
+    const int p = static_cast<int>(s.split);
+    first[p] = std::min(first[p], s.frame - before);
+    last[p] = std::max(last[p], s.frame + after);
+  }
+  for (int p = 0; p < 3; ++p) ASSERT_GT(st.per_split[p], 1000) << "part " << p;
+  EXPECT_GE(first[1] - last[0], o.time_gap_frames);  // train ends a gap before val starts
+  EXPECT_GE(first[2] - last[1], o.time_gap_frames);  // val ends a gap before test starts
+}
+
+TEST(SplitForWindow, AssignsWholeWindowsAndRefusesStraddlers) {
+  BuildOptions o;  // val from 55 %, test from 70 %, 300-frame gaps
+  Split s;
+  ASSERT_TRUE(SplitForWindow(0, 100, 0, 10000, o, &s));
+  EXPECT_EQ(s, Split::kTrain);
+  EXPECT_FALSE(SplitForWindow(5000, 5300, 0, 10000, o, &s));  // ends inside the gap before val
+  ASSERT_TRUE(SplitForWindow(5500, 6000, 0, 10000, o, &s));
+  EXPECT_EQ(s, Split::kVal);
+  EXPECT_FALSE(SplitForWindow(6600, 6800, 0, 10000, o, &s));  // the gap before test
+  EXPECT_FALSE(SplitForWindow(6900, 7100, 0, 10000, o, &s));  // straddles the test boundary
+  ASSERT_TRUE(SplitForWindow(7000, 7100, 0, 10000, o, &s));
+  EXPECT_EQ(s, Split::kTest);
 }
 
 TEST_F(BuilderTest, GapsAreDroppedAndCounted) {

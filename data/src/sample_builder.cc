@@ -1,6 +1,7 @@
 #include "equidiff/data/sample_builder.h"
 
 #include <algorithm>
+#include <climits>
 #include <unordered_map>
 
 namespace equidiff::data {
@@ -20,6 +21,23 @@ Split SplitForVehicle(int32_t vehicle, int32_t max_vehicle, const BuildOptions& 
   return Split::kTest;
 }
 
+bool SplitForWindow(int32_t first, int32_t last, int32_t period_first, int32_t period_last,
+                    const BuildOptions& o, Split* split) {
+  const double span = period_last - period_first;
+  const double val_start = period_first + o.time_val_start * span;
+  const double test_start = period_first + o.time_test_start * span;
+  if (last < val_start - o.time_gap_frames) {
+    *split = Split::kTrain;
+  } else if (first >= val_start && last < test_start - o.time_gap_frames) {
+    *split = Split::kVal;
+  } else if (first >= test_start) {
+    *split = Split::kTest;
+  } else {
+    return false;
+  }
+  return true;
+}
+
 std::vector<Sample> BuildSamples(const std::vector<NgsimRow>& rows, const ModelConfig& cfg,
                                  const BuildOptions& o, BuildStats* stats) {
   BuildStats local;
@@ -29,8 +47,11 @@ std::vector<Sample> BuildSamples(const std::vector<NgsimRow>& rows, const ModelC
   // Tracks at 5 Hz: keep frames on the global even grid so that all vehicles share timestamps.
   std::unordered_map<int32_t, std::pair<int32_t, int32_t>> span;  // vehicle -> [min, max] frame
   int32_t max_vehicle = 0;
+  int32_t period_first = INT32_MAX, period_last = INT32_MIN;
   for (const NgsimRow& r : rows) {
     if (r.frame % step) continue;
+    period_first = std::min(period_first, r.frame);
+    period_last = std::max(period_last, r.frame);
     auto [it, fresh] = span.try_emplace(r.vehicle, r.frame, r.frame);
     if (!fresh) {
       it->second.first = std::min(it->second.first, r.frame);
@@ -88,7 +109,15 @@ std::vector<Sample> BuildSamples(const std::vector<NgsimRow>& rows, const ModelC
       Sample s;
       s.vehicle = v;
       s.frame = t.first_frame + now * step;
-      s.split = SplitForVehicle(v, max_vehicle, o);
+      if (o.split_rule == SplitRule::kTime) {
+        const int32_t first = s.frame - (hist - 1) * step, last = s.frame + fut * step;
+        if (!SplitForWindow(first, last, period_first, period_last, o, &s.split)) {
+          ++st.dropped_time_gap;
+          continue;
+        }
+      } else {
+        s.split = SplitForVehicle(v, max_vehicle, o);
+      }
       s.scene.target.assign(t.pos.begin() + now - hist + 1, t.pos.begin() + now + 1);
       s.future.assign(t.pos.begin() + now + 1, t.pos.begin() + now + fut + 1);
       std::vector<std::vector<Point>> candidates;

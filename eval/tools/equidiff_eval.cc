@@ -16,6 +16,7 @@
 #include "equidiff/data/dataset_io.h"
 #include "equidiff/engine.h"
 #include "equidiff/eval/metrics.h"
+#include "equidiff/eval/scene_errors.h"
 
 ABSL_FLAG(std::string, weights, "", "weights file");
 ABSL_FLAG(std::string, data, "", "dataset file (build_dataset output)");
@@ -28,6 +29,7 @@ ABSL_FLAG(bool, rotate, false, "rotate every scene and its noise by a random ang
 ABSL_FLAG(int, threads, 2, "engine threads");
 ABSL_FLAG(std::string, json, "", "write the results as JSON here");
 ABSL_FLAG(std::string, name, "", "label for the markdown row");
+ABSL_FLAG(int, bootstrap, 2000, "vehicle resamples for the 95 % intervals of the ratio to constant velocity");
 
 using namespace equidiff;
 
@@ -56,8 +58,12 @@ int main(int argc, char** argv) {
   const size_t n = max_scenes > 0 ? std::min<size_t>(max_scenes, all.size()) : all.size();
   for (size_t i = 0; i < n; ++i) pick.push_back(i * all.size() / n);
 
-  SamplerSpec sampler{absl::GetFlag(FLAGS_sampler) == "ddim" ? SamplerKind::kDdim : SamplerKind::kDdpm,
-                      absl::GetFlag(FLAGS_ddim_steps)};
+  const std::string sampler_name = absl::GetFlag(FLAGS_sampler);
+  if (sampler_name != "ddim" && sampler_name != "ddpm") {
+    std::fprintf(stderr, "--sampler must be ddpm or ddim, got '%s'\n", sampler_name.c_str());
+    return 2;
+  }
+  SamplerSpec sampler{sampler_name == "ddim" ? SamplerKind::kDdim : SamplerKind::kDdpm, absl::GetFlag(FLAGS_ddim_steps)};
   std::mt19937_64 angles(absl::GetFlag(FLAGS_seed) * 7919 + 1);
   std::uniform_real_distribution<double> uni(-M_PI, M_PI);
   std::vector<SampleJob> jobs(n);
@@ -117,21 +123,26 @@ int main(int argc, char** argv) {
 
   eval::SampleMetrics model;
   eval::PointMetrics cv_last, cv_1s;
+  std::vector<eval::SceneErrors> per_scene;
   for (size_t i = 0; i < n; ++i) {
     model.Add(results[i].samples, truth[i]);
-    cv_last.Add(eval::ConstantVelocity(jobs[i].scene.target, 1, cfg.future_len), truth[i]);
+    const std::vector<Point> cv = eval::ConstantVelocity(jobs[i].scene.target, 1, cfg.future_len);
+    cv_last.Add(cv, truth[i]);
     cv_1s.Add(eval::ConstantVelocity(jobs[i].scene.target, 5, cfg.future_len), truth[i]);
+    per_scene.push_back(eval::MakeSceneErrors(all[pick[i]].vehicle, jobs[i].scene.target, results[i].samples, cv, truth[i]));
   }
   nlohmann::json out = {{"weights", absl::GetFlag(FLAGS_weights)},
                         {"data", absl::GetFlag(FLAGS_data)},
                         {"scenes", n},
                         {"samples_per_scene", absl::GetFlag(FLAGS_samples)},
-                        {"sampler", absl::GetFlag(FLAGS_sampler) == "ddim" ? absl::StrFormat("ddim-%d", sampler.ddim_steps) : "ddpm-200"},
+                        {"sampler", sampler_name == "ddim" ? absl::StrFormat("ddim-%d", sampler.ddim_steps) : "ddpm-200"},
                         {"rotated", absl::GetFlag(FLAGS_rotate)},
                         {"variant", VariantName(cfg.variant)},
                         {"equidiff", model.ToJson()},
                         {"cv_last_displacement", cv_last.ToJson()},
                         {"cv_mean_velocity_1s", cv_1s.ToJson()},
+                        {"protocol", eval::ProtocolJson(per_scene, absl::GetFlag(FLAGS_samples),
+                                                         absl::GetFlag(FLAGS_bootstrap), absl::GetFlag(FLAGS_seed))},
                         {"seconds", seconds},
                         {"ms_per_scene_per_thread", 1e3 * seconds * threads / n},
                         {"threads", threads}};
@@ -150,6 +161,16 @@ int main(int argc, char** argv) {
   std::printf("\nminADE %.2f  minFDE %.2f  miss rate %.3f  NLL@1..5s", out["equidiff"]["min_ade"].get<double>(),
               out["equidiff"]["min_fde"].get<double>(), out["equidiff"]["miss_rate"].get<double>());
   for (double v : out["equidiff"]["nll"]) std::printf(" %.2f", v);
+  const nlohmann::json& proto = out["protocol"];
+  std::printf("\nmean of %d / CV (last 0.2 s), 95 %% interval over %zu vehicles:", absl::GetFlag(FLAGS_samples),
+              proto["vehicles"].get<size_t>());
+  for (const auto& r : proto["rmse_ratio_to_cv"])
+    std::printf(" %.3f [%.3f, %.3f]", r[0].get<double>(), r[1].get<double>(), r[2].get<double>());
+  std::printf("\n%s\n%s\n%s\n%s\n", row("along heading: model", proto["heading_frame"]["model_along"]).c_str(),
+              row("along heading: CV", proto["heading_frame"]["cv_along"]).c_str(),
+              row("across heading: model", proto["heading_frame"]["model_cross"]).c_str(),
+              row("across heading: CV", proto["heading_frame"]["cv_cross"]).c_str());
+  std::printf("%s\n", row("model mean (N -> inf, estimated)", proto["averaging"]["rmse_model_mean_estimate"]).c_str());
   std::printf("\n%zu scenes in %.1f s (%d threads)\n", n, seconds, threads);
   return 0;
 }

@@ -1,0 +1,48 @@
+// Per-scene errors kept for the honest-protocol statistics (docs/evaluation.md): 95 % intervals
+// from resampling vehicles (scenes of one vehicle are strongly correlated, so resampling scenes
+// would give intervals that are far too narrow), errors split along and across the target's
+// heading (the I-80 file has no measured lateral position), and the part of the mean-of-N error
+// that only comes from averaging N samples.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "equidiff/scene.h"
+#include "nlohmann/json.hpp"
+
+namespace equidiff::eval {
+
+// Squared errors at the five horizons (1..5 s).
+using HorizonSq = std::array<double, 5>;
+
+struct SceneErrors {
+  int32_t vehicle = 0;
+  HorizonSq model{}, model_along{}, model_cross{};  // mean of the N samples
+  HorizonSq cv{}, cv_along{}, cv_cross{};           // constant velocity, last 0.2 s
+  // tr(Cov of the N samples) / N: the expected squared error that averaging only N samples adds
+  // to the error of the model's true mean. Subtracting it estimates the mean-of-infinity error.
+  HorizonSq averaging{};
+};
+
+// Unit heading of the target at "now": its last 1 s displacement, or its last displacement if
+// that is under 0.5 m, or (0, 1) for a vehicle standing still (documented fallback).
+Point Heading(const std::vector<Point>& history);
+
+SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
+                            const std::vector<std::vector<Point>>& samples, const std::vector<Point>& cv,
+                            const std::vector<Point>& truth);
+
+struct Interval {
+  double value = 0, lo = 0, hi = 0;
+};
+
+// RMSE(model) / RMSE(cv) per horizon, with a percentile bootstrap over vehicles.
+std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& scenes, int resamples, uint64_t seed);
+
+// Everything above as JSON: ratios with intervals, along/cross RMSE, the averaging decomposition.
+nlohmann::json ProtocolJson(const std::vector<SceneErrors>& scenes, int samples_per_scene, int resamples,
+                            uint64_t seed);
+
+}  // namespace equidiff::eval

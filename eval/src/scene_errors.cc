@@ -1,0 +1,139 @@
+#include "equidiff/eval/scene_errors.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+
+#include "equidiff/eval/metrics.h"
+
+namespace equidiff::eval {
+namespace {
+
+double Sum(const std::vector<SceneErrors>& s, const std::vector<int>& idx, HorizonSq SceneErrors::*field, int h) {
+  double total = 0;
+  for (int i : idx) total += (s[i].*field)[h];
+  return total;
+}
+
+// RMSE of one field per horizon over all scenes.
+std::array<double, 5> Rmse(const std::vector<SceneErrors>& s, HorizonSq SceneErrors::*field) {
+  std::array<double, 5> r{};
+  for (int h = 0; h < 5; ++h) {
+    double total = 0;
+    for (const auto& e : s) total += (e.*field)[h];
+    r[h] = s.empty() ? 0.0 : std::sqrt(total / s.size());
+  }
+  return r;
+}
+
+nlohmann::json ToJson(const std::array<double, 5>& v) { return nlohmann::json(std::vector<double>(v.begin(), v.end())); }
+
+}  // namespace
+
+Point Heading(const std::vector<Point>& h) {
+  const size_t n = h.size();
+  auto unit = [](double dx, double dy, Point* u) {
+    const double len = std::hypot(dx, dy);
+    if (len < 1e-9) return false;
+    *u = {dx / len, dy / len};
+    return true;
+  };
+  Point u{0, 1};
+  if (n >= 6 && std::hypot(h[n - 1].x - h[n - 6].x, h[n - 1].y - h[n - 6].y) >= 0.5 &&
+      unit(h[n - 1].x - h[n - 6].x, h[n - 1].y - h[n - 6].y, &u))
+    return u;
+  if (n >= 2 && unit(h[n - 1].x - h[n - 2].x, h[n - 1].y - h[n - 2].y, &u)) return u;
+  return {0, 1};
+}
+
+SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
+                            const std::vector<std::vector<Point>>& samples, const std::vector<Point>& cv,
+                            const std::vector<Point>& truth) {
+  SceneErrors e;
+  e.vehicle = vehicle;
+  const Point u = Heading(history);
+  const double n = static_cast<double>(samples.size());
+  for (size_t h = 0; h < kHorizonSteps.size(); ++h) {
+    const int t = kHorizonSteps[h];
+    double mx = 0, my = 0;
+    for (const auto& s : samples) mx += s[t].x, my += s[t].y;
+    mx /= n;
+    my /= n;
+    double var = 0;  // unbiased trace of the sample covariance
+    for (const auto& s : samples) var += (s[t].x - mx) * (s[t].x - mx) + (s[t].y - my) * (s[t].y - my);
+    e.averaging[h] = samples.size() > 1 ? var / (n - 1) / n : 0.0;
+    auto split = [&](double dx, double dy, double* sq, double* along, double* cross) {
+      const double a = dx * u.x + dy * u.y, c = u.x * dy - u.y * dx;
+      *sq = dx * dx + dy * dy;
+      *along = a * a;
+      *cross = c * c;
+    };
+    split(mx - truth[t].x, my - truth[t].y, &e.model[h], &e.model_along[h], &e.model_cross[h]);
+    split(cv[t].x - truth[t].x, cv[t].y - truth[t].y, &e.cv[h], &e.cv_along[h], &e.cv_cross[h]);
+  }
+  return e;
+}
+
+std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& s, int resamples, uint64_t seed) {
+  std::map<int32_t, std::vector<int>> by_vehicle;
+  for (size_t i = 0; i < s.size(); ++i) by_vehicle[s[i].vehicle].push_back(static_cast<int>(i));
+  std::vector<const std::vector<int>*> groups;
+  for (const auto& [v, idx] : by_vehicle) groups.push_back(&idx);
+  std::vector<int> all(s.size());
+  for (size_t i = 0; i < s.size(); ++i) all[i] = static_cast<int>(i);
+  std::array<Interval, 5> out{};
+  std::array<std::vector<double>, 5> draws;
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> pick(0, groups.empty() ? 0 : groups.size() - 1);
+  for (int r = 0; r < resamples && !groups.empty(); ++r) {
+    std::vector<int> idx;
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const auto& members = *groups[pick(rng)];
+      idx.insert(idx.end(), members.begin(), members.end());
+    }
+    for (int h = 0; h < 5; ++h) {
+      const double cv = Sum(s, idx, &SceneErrors::cv, h);
+      draws[h].push_back(cv > 0 ? std::sqrt(Sum(s, idx, &SceneErrors::model, h) / cv) : 0.0);
+    }
+  }
+  for (int h = 0; h < 5; ++h) {
+    const double cv = Sum(s, all, &SceneErrors::cv, h);
+    out[h].value = cv > 0 ? std::sqrt(Sum(s, all, &SceneErrors::model, h) / cv) : 0.0;
+    auto& d = draws[h];
+    std::sort(d.begin(), d.end());
+    out[h].lo = d.empty() ? out[h].value : d[static_cast<size_t>(0.025 * (d.size() - 1))];
+    out[h].hi = d.empty() ? out[h].value : d[static_cast<size_t>(std::ceil(0.975 * (d.size() - 1)))];
+  }
+  return out;
+}
+
+nlohmann::json ProtocolJson(const std::vector<SceneErrors>& s, int samples_per_scene, int resamples, uint64_t seed) {
+  std::map<int32_t, int> vehicles;
+  for (const auto& e : s) ++vehicles[e.vehicle];
+  nlohmann::json ratio = nlohmann::json::array();
+  for (const Interval& i : RatioToCv(s, resamples, seed)) ratio.push_back({i.value, i.lo, i.hi});
+  // Mean-of-infinity estimate: E|mean_N - y|^2 = |mu - y|^2 + tr(Cov)/N.
+  std::array<double, 5> model_mean{}, averaging{};
+  for (int h = 0; h < 5; ++h) {
+    double m = 0, a = 0;
+    for (const auto& e : s) m += e.model[h], a += e.averaging[h];
+    model_mean[h] = s.empty() ? 0.0 : std::sqrt(std::max(0.0, (m - a) / s.size()));
+    averaging[h] = s.empty() ? 0.0 : std::sqrt(a / s.size());
+  }
+  return {{"vehicles", vehicles.size()},
+          {"bootstrap", {{"resamples", resamples}, {"unit", "vehicle"}, {"level", 0.95}}},
+          {"rmse_ratio_to_cv", ratio},
+          {"heading_frame",
+           {{"model_along", ToJson(Rmse(s, &SceneErrors::model_along))},
+            {"model_cross", ToJson(Rmse(s, &SceneErrors::model_cross))},
+            {"cv_along", ToJson(Rmse(s, &SceneErrors::cv_along))},
+            {"cv_cross", ToJson(Rmse(s, &SceneErrors::cv_cross))}}},
+          {"averaging",
+           {{"samples", samples_per_scene},
+            {"rmse_mean_of_samples", ToJson(Rmse(s, &SceneErrors::model))},
+            {"rmse_model_mean_estimate", ToJson(model_mean)},
+            {"rms_averaging_term", ToJson(averaging)}}}};
+}
+
+}  // namespace equidiff::eval
