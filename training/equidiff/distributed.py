@@ -54,11 +54,15 @@ def pick_device(choice, local_rank=0):
 
 
 def pick_precision(choice, device):
-    """choice: auto (bf16 on CUDA, fp32 on the CPU), fp32 or bf16."""
+    """choice: auto (bf16 on CUDA, fp32 on the CPU), fp32 or bf16 (CUDA only)."""
     if choice not in ("auto", "fp32", "bf16"):
         raise ValueError(f"--precision must be auto, fp32 or bf16, got {choice!r}")
     if choice == "auto":
         return "bf16" if device.type == "cuda" else "fp32"
+    if choice == "bf16" and device.type != "cuda":
+        # PyTorch 1.13's CPU autocast leaves layer_norm out of its fp32 list, so a bf16
+        # activation meets the fp32 LayerNorm weights and the step fails.
+        raise ValueError("--precision bf16 needs --device cuda (bf16 autocast is used on CUDA only)")
     return choice
 
 
