@@ -57,6 +57,17 @@ foreach(t ngsim_reader_test sample_builder_test)
   add_test(NAME ${t} COMMAND ${t})
 endforeach()
 
+# Training at scale (docs/training-at-scale.md): two gloo processes against one, resume under DDP,
+# memory-mapped datasets, and the full-NGSIM recipe end to end on a small export-layout CSV made
+# from the real subset (this build's build_dataset, evaluator, server and client).
+if(DEBIAN_PYTHON AND torch_missing EQUAL 0)
+  add_test(NAME training_scale_tests
+    COMMAND ${DEBIAN_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/training/scale_tests
+    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/training)
+  set_tests_properties(training_scale_tests PROPERTIES TIMEOUT 1200
+    ENVIRONMENT "EQUIDIFF_BUILD_DIR=${CMAKE_BINARY_DIR};EQUIDIFF_NGSIM_SUBSET=${EQUIDIFF_NGSIM_SUBSET}")
+endif()
+
 # The SUMO side of the data pipeline: converter cases and a short real SUMO run of both sites
 # through the converter and build_dataset (Debian's sumo, numpy).
 find_program(SUMO_BIN sumo)
