@@ -16,8 +16,9 @@ add_library(equidiff_model
   src/file_sha256.cc
 )
 target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-# EIGEN_USE_BLAS: Eigen hands its large float products outside the diffusion loop (GRU, GAT,
-# load-time tables) to OpenBLAS; the loop itself uses the fixed-order kernel of gemm.h.
+# EIGEN_USE_BLAS: Eigen hands its large float products outside the diffusion loop and the GRU
+# (GAT, memory tokens, load-time tables) to OpenBLAS; the loop and the GRU use the fixed-order
+# kernel of gemm.h, so a result does not depend on what else is in the product.
 target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
 target_link_libraries(equidiff_model
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
