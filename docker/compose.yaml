@@ -19,5 +19,5 @@ services:
                  "--data", "/data/us101-test.safetensors", "--sampler", "ddim", "--ddim_steps", "20",
                  "--sweep", "1,2,4,8", "--duration", "20"]
     volumes:
-      # A dataset file from `build_dataset` (see the README).
+      # A dataset file from `build_dataset` (docs/data.md#output).
       - ../build/datasets:/data:ro

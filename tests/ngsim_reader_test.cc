@@ -29,7 +29,7 @@ TEST(NgsimReaderTest, RealSubsetCountsAndUnits) {
   o.progress_every = 50000;
   auto rows = ReadNgsimFile(kReal, o);
   ASSERT_TRUE(rows.ok()) << rows.status();
-  EXPECT_EQ(rows->size(), 155604u);  // README of the subset
+  EXPECT_EQ(rows->size(), 155604u);  // the subset's row count (docs/data.md)
   std::set<int32_t> vehicles;
   for (const auto& r : *rows) vehicles.insert(r.vehicle);
   EXPECT_EQ(vehicles.size(), 290u);
