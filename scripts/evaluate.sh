@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Evaluation tables (docs/results/real_test*, shown in docs/evaluation.md): the shipped weights on the real US-101 subset's test split
-# with the C++ evaluator (DDPM-200, the rotated test, DDIM 10/20/50), written to docs/results/.
+# Evaluation tables (docs/results/real_test*, see docs/evaluation.md): the shipped weights on the
+# real US-101 subset's test split with the C++ evaluator (DDPM-200, the rotated test, DDIM 10/20/50), written to docs/results/.
 # usage: scripts/evaluate.sh [weights] [scenes]
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The simulated test set's tables (docs/results/sim_test*, shown in docs/evaluation.md): the shipped weights
+# The simulated test set's tables (docs/results/sim_test*, see docs/evaluation.md): the shipped weights
 # with the C++ evaluator (DDPM-200, the rotated test), and the ablation runs EquiDiff /
 # EquiDiff-Ctx / EquiDiff-Eq, and EquiDiff with the paper's GAT (training/configs/sim_c64_*.json). EquiDiff-Eq runs in the PyTorch
 # evaluator (the C++ engine implements the equivariant variants only), so the ablation rows all
