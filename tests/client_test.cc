@@ -3,6 +3,7 @@
 #include "support/test_scenes.h"  // Eigen first (see server_test.cc)
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "channel.h"
 #include "inference_server.h"
 #include "load_test.h"
 #include "scene_json.h"
@@ -67,7 +68,7 @@ class ClientServerTest : public ::testing::Test {
 TEST_F(ClientServerTest, ShortLoadRunHasZeroErrorsAndConsistentCounts) {
   std::mt19937 gen(3);
   LoadOptions o;
-  o.target = "127.0.0.1:" + std::to_string(server_->port());
+  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
   for (int i = 0; i < 5; ++i) {
     auto r = SceneFromSample(testing::RandomScene(gen, i), std::vector<Point>(25), "t").request;
     r.set_samples_per_target(4);

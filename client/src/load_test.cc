@@ -1,30 +1,68 @@
 #include "load_test.h"
 
 #include <algorithm>
-#include <numeric>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <mutex>
+#include <numeric>
 #include <thread>
 
 #include "absl/strings/str_format.h"
-#include "grpcpp/grpcpp.h"
+#include "equidiff/stats.h"
 
 namespace equidiff::client {
 namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * (v.size() - 1);
-  const size_t lo = static_cast<size_t>(pos);
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
+constexpr int kHistogramBins = 20;
+
+nlohmann::json LatencyJson(std::vector<double> v) {  // a copy: Percentile sorts it
+  const double mean = v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+  nlohmann::json j = {{"p50", Percentile(v, 0.5)}, {"p90", Percentile(v, 0.9)}, {"p95", Percentile(v, 0.95)},
+                      {"p99", Percentile(v, 0.99)}};
+  j["min"] = v.empty() ? 0 : v.front();
+  j["avg"] = mean;
+  j["max"] = v.empty() ? 0 : v.back();
+  return j;
 }
+
+// kHistogramBins equal bins from the fastest to the slowest successful call.
+nlohmann::json HistogramJson(const std::vector<double>& v) {
+  std::vector<double> edges;
+  std::vector<int64_t> counts(v.empty() ? 0 : kHistogramBins, 0);
+  if (!v.empty()) {
+    const auto [lo_it, hi_it] = std::minmax_element(v.begin(), v.end());
+    const double lo = *lo_it, width = (*hi_it - lo) / kHistogramBins;
+    for (int b = 0; b <= kHistogramBins; ++b) edges.push_back(lo + width * b);
+    for (double x : v) counts[std::clamp(static_cast<int>((x - lo) / std::max(1e-12, width)), 0, kHistogramBins - 1)]++;
+  }
+  return {{"edges_ms", edges}, {"counts", counts}};
+}
+
+// Completions per status code in equal buckets over the window (about one a second, 10 to 60
+// of them), extended past its end for the calls that finished late.
+nlohmann::json TimelineJson(const std::vector<Completion>& done, double window_s) {
+  const int base = std::clamp(static_cast<int>(std::lround(window_s)), 10, 60);
+  const double bucket_s = window_s / base;
+  double last = 0;
+  for (const auto& c : done) last = std::max(last, c.t_s);
+  const int buckets = std::max(base, static_cast<int>(last / bucket_s) + 1);
+  std::map<std::string, std::vector<int64_t>> by_code;
+  for (const auto& c : done) {
+    auto& row = by_code[absl::StrFormat("%d", c.code)];
+    row.resize(buckets, 0);
+    row[std::clamp(static_cast<int>(c.t_s / bucket_s), 0, buckets - 1)]++;
+  }
+  return {{"bucket_s", bucket_s}, {"buckets", buckets}, {"by_status_code", by_code}};
+}
+
+int SamplesPerTarget(const v1::PredictRequest& r) { return r.samples_per_target() > 0 ? r.samples_per_target() : 20; }
+
+const char* SamplerName(v1::Sampler s) { return s == v1::SAMPLER_DDIM ? "ddim" : "ddpm"; }
 
 struct Call {
   grpc::ClientContext ctx;
@@ -36,12 +74,29 @@ struct Call {
 
 }  // namespace
 
+LoadSettings SettingsOf(const LoadOptions& o) {
+  LoadSettings s;
+  s.address = o.address;
+  s.mode = o.rate > 0 ? "open loop" : "closed loop";
+  s.concurrency = o.rate > 0 ? 0 : o.concurrency;
+  s.rate = o.rate;
+  s.duration_s = o.duration_s;
+  s.warmup_s = o.warmup_s;
+  s.deadline_s = o.deadline_s;
+  s.scenes = static_cast<int>(o.requests.size());
+  if (!o.requests.empty()) {
+    const auto& r = o.requests.front();
+    s.samples_per_target = SamplesPerTarget(r);
+    s.sampler = SamplerName(r.sampler());
+    s.ddim_steps = r.sampler() != v1::SAMPLER_DDIM ? 0 : r.ddim_steps() > 0 ? r.ddim_steps() : 20;  // 0 means 20
+  }
+  return s;
+}
+
 LoadReport RunLoad(const LoadOptions& o) {
-  grpc::ChannelArguments args;
-  args.SetLoadBalancingPolicyName("round_robin");
-  auto channel = grpc::CreateCustomChannel(o.target, grpc::InsecureChannelCredentials(), args);
-  auto stub = v1::EquiDiff::NewStub(channel);
+  auto stub = v1::EquiDiff::NewStub(o.channel);
   LoadReport report;
+  report.settings = SettingsOf(o);
   std::mutex mu;
   std::condition_variable cv;
   int64_t in_flight = 0;
@@ -58,6 +113,8 @@ LoadReport RunLoad(const LoadOptions& o) {
       if (call->measured) {
         ++report.completed;
         ++report.by_status[absl::StrFormat("%d", static_cast<int>(status.error_code()))];
+        report.completions.push_back({std::chrono::duration<double>(now - measure_from).count(),
+                                      static_cast<int>(status.error_code())});
         if (status.ok()) {
           ++report.ok;
           report.latency_ms.push_back(std::chrono::duration<double, std::milli>(now - call->start).count());
@@ -77,7 +134,7 @@ LoadReport RunLoad(const LoadOptions& o) {
     const auto& req = o.requests[next_request++ % o.requests.size()];
     call->start = Clock::now();
     call->measured = call->start >= measure_from && call->start < end;
-    call->samples = req.samples_per_target() * std::max(1, req.target_ids_size());
+    call->samples = SamplesPerTarget(req) * std::max(1, req.target_ids_size());
     call->ctx.set_deadline(std::chrono::system_clock::now() +
                            std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(o.deadline_s)));
     {
@@ -123,15 +180,18 @@ LoadReport RunLoad(const LoadOptions& o) {
 }
 
 nlohmann::json LoadReport::ToJson() const {
-  nlohmann::json j = {{"sent", sent}, {"completed", completed}, {"ok", ok}, {"by_status_code", by_status},
-                      {"window_s", window_s}, {"requests_per_s", completed / window_s},
-                      {"samples_per_s", samples / window_s},
-                      {"latency_ms", {{"min", latency_ms.empty() ? 0 : *std::min_element(latency_ms.begin(), latency_ms.end())},
-                                      {"avg", latency_ms.empty() ? 0 : std::accumulate(latency_ms.begin(), latency_ms.end(), 0.0) / latency_ms.size()},
-                                      {"p50", Percentile(latency_ms, 0.5)}, {"p90", Percentile(latency_ms, 0.9)},
-                                      {"p95", Percentile(latency_ms, 0.95)}, {"p99", Percentile(latency_ms, 0.99)},
-                                      {"max", latency_ms.empty() ? 0 : *std::max_element(latency_ms.begin(), latency_ms.end())}}},
-                      {"server_ms", {{"queue", server_queue_ms}, {"context", server_context_ms}, {"diffusion", server_diffusion_ms}}}};
+  const LoadSettings& st = settings;
+  nlohmann::json j = {{"sent", sent}, {"completed", completed}, {"ok", ok}, {"errors", completed - ok},
+                      {"by_status_code", by_status}, {"window_s", window_s},
+                      {"requests_per_s", completed / window_s}, {"samples_per_s", samples / window_s},
+                      {"latency_ms", LatencyJson(latency_ms)}, {"latency_histogram", HistogramJson(latency_ms)},
+                      {"timeline", TimelineJson(completions, window_s)},
+                      {"server_ms", {{"queue", server_queue_ms}, {"context", server_context_ms}, {"diffusion", server_diffusion_ms}}},
+                      {"concurrency", st.concurrency}, {"rate", st.rate}};
+  j["settings"] = {{"address", st.address}, {"mode", st.mode}, {"concurrency", st.concurrency}, {"rate", st.rate},
+                   {"duration_s", st.duration_s}, {"warmup_s", st.warmup_s}, {"deadline_s", st.deadline_s},
+                   {"scenes", st.scenes}, {"samples_per_target", st.samples_per_target}, {"sampler", st.sampler},
+                   {"ddim_steps", st.ddim_steps}};
   return j;
 }
 
@@ -150,16 +210,14 @@ std::string LoadReport::ToText() const {
   s += "status codes:";
   for (const auto& [code, n] : by_status) absl::StrAppendFormat(&s, " %s=%lld", code, static_cast<long long>(n));
   s += "\nlatency histogram (ms):\n";
-  if (!latency_ms.empty()) {
-    const double hi = *std::max_element(latency_ms.begin(), latency_ms.end());
-    const double lo = *std::min_element(latency_ms.begin(), latency_ms.end());
-    const int bins = 10;
-    std::vector<int> count(bins, 0);
-    for (double v : latency_ms) count[std::min(bins - 1, static_cast<int>((v - lo) / std::max(1e-9, hi - lo) * bins))]++;
-    const int top = *std::max_element(count.begin(), count.end());
-    for (int b = 0; b < bins; ++b)
-      absl::StrAppendFormat(&s, "  %8.1f - %8.1f | %-40s %d\n", lo + (hi - lo) * b / bins, lo + (hi - lo) * (b + 1) / bins,
-                            std::string(top ? 40 * count[b] / top : 0, '#'), count[b]);
+  const auto& edges = j["latency_histogram"]["edges_ms"];
+  const auto& counts = j["latency_histogram"]["counts"];
+  int64_t top = 0;
+  for (const auto& c : counts) top = std::max(top, c.get<int64_t>());
+  for (size_t b = 0; b < counts.size(); ++b) {
+    const int64_t n = counts[b].get<int64_t>();
+    absl::StrAppendFormat(&s, "  %8.1f - %8.1f | %-40s %d\n", edges[b].get<double>(), edges[b + 1].get<double>(),
+                          std::string(top ? 40 * n / top : 0, '#'), n);
   }
   return s;
 }

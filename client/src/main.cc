@@ -4,6 +4,7 @@
 //   equidiff_client predict --ngsim FILE --vehicle 1234 --frame 5678 --svg out.svg
 //   equidiff_client stream  --scene scene.json --every 20 --svg steps.svg
 //   equidiff_client load    --data test.safetensors --concurrency 8 --duration 10 [--sweep 1,2,4,8]
+//                           [--json_out report.json] [--html_out report.html]   (or --scene instead of --data)
 //   equidiff_client health
 // It connects only to the --address it is given (default 127.0.0.1:50051; several
 // comma-separated addresses are balanced round robin).
@@ -22,7 +23,10 @@
 #include "google/protobuf/util/json_util.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "channel.h"
+#include "html_report.h"
 #include "load_test.h"
+#include "sampler_flag.h"
 #include "scene_json.h"
 #include "svg_plot.h"
 
@@ -49,24 +53,25 @@ ABSL_FLAG(double, warmup, 2, "load: seconds before measuring");
 ABSL_FLAG(std::string, sweep, "", "load: comma-separated concurrency levels, one row each");
 ABSL_FLAG(int, max_scenes, 200, "load: scenes taken from --data");
 ABSL_FLAG(std::string, json_out, "", "load: write the report(s) as JSON here");
+ABSL_FLAG(std::string, html_out, "", "load: write the report(s) as one self-contained HTML page here");
 
 using namespace equidiff;
 using namespace equidiff::client;
 
 namespace {
 
-std::string Target() {
-  std::vector<std::string> a = absl::StrSplit(absl::GetFlag(FLAGS_address), ',');
-  if (a.size() == 1) return a[0];
-  return "ipv4:" + absl::GetFlag(FLAGS_address);
-}
+// Every subcommand's channel (one construction, so --address means the same everywhere).
+absl::StatusOr<std::shared_ptr<grpc::Channel>> Channel() { return MakeChannel(absl::GetFlag(FLAGS_address)); }
 
-void ApplyOptions(v1::PredictRequest* r) {
+absl::Status ApplyOptions(v1::PredictRequest* r) {
+  auto sampler = ParseSampler(absl::GetFlag(FLAGS_sampler));
+  if (!sampler.ok()) return sampler.status();
   r->set_samples_per_target(absl::GetFlag(FLAGS_samples));
   r->set_seed(absl::GetFlag(FLAGS_seed));
-  r->set_sampler(absl::GetFlag(FLAGS_sampler) == "ddim" ? v1::SAMPLER_DDIM : v1::SAMPLER_DDPM);
+  r->set_sampler(*sampler);
   r->set_ddim_steps(absl::GetFlag(FLAGS_ddim_steps));
   r->set_snapshot_every(absl::GetFlag(FLAGS_every));
+  return absl::OkStatus();
 }
 
 absl::StatusOr<SceneFile> LoadScene() {
@@ -125,9 +130,11 @@ int Predict(bool stream) {
   if (!scene.ok()) return Fail(scene.status().ToString());
   if (!absl::GetFlag(FLAGS_save_scene).empty()) WriteFile(absl::GetFlag(FLAGS_save_scene), SceneToJson(*scene));
   v1::PredictRequest req = scene->request;
-  ApplyOptions(&req);
+  if (auto s = ApplyOptions(&req); !s.ok()) return Fail(s.ToString());
   req.set_return_samples(true);
-  auto stub = v1::EquiDiff::NewStub(grpc::CreateChannel(Target(), grpc::InsecureChannelCredentials()));
+  auto channel = Channel();
+  if (!channel.ok()) return Fail(channel.status().ToString());
+  auto stub = v1::EquiDiff::NewStub(*channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_deadline) * 1000)));
   v1::PredictResponse resp;
@@ -179,20 +186,41 @@ int Predict(bool stream) {
   return 0;
 }
 
-int Load() {
-  if (absl::GetFlag(FLAGS_data).empty()) return Fail("load needs --data (a dataset file) for its scenes");
-  auto ds = data::ReadDataset(absl::GetFlag(FLAGS_data), ModelConfig{});
-  if (!ds.ok()) return Fail(ds.status().ToString());
-  LoadOptions o;
-  o.target = Target();
-  const size_t n = std::min<size_t>(absl::GetFlag(FLAGS_max_scenes), ds->samples.size());
-  for (size_t i = 0; i < n; ++i) {
-    const auto& s = ds->samples[i * ds->samples.size() / n];
-    v1::PredictRequest r = SceneFromSample(s.scene, s.future, std::to_string(s.vehicle)).request;
-    ApplyOptions(&r);
-    r.set_seed(absl::GetFlag(FLAGS_seed) + i);
-    o.requests.push_back(std::move(r));
+// The load run's requests: up to --max_scenes scenes spread over --data (seeds --seed, --seed + 1,
+// ...), or the one --scene; the run sends them in turn.
+absl::StatusOr<std::vector<v1::PredictRequest>> LoadRequests() {
+  std::vector<v1::PredictRequest> out;
+  if (absl::GetFlag(FLAGS_data).empty()) {
+    if (absl::GetFlag(FLAGS_scene).empty())
+      return absl::InvalidArgumentError("load needs --data (a dataset file) or --scene (a scene JSON file)");
+    auto scene = ReadSceneJson(absl::GetFlag(FLAGS_scene));
+    if (!scene.ok()) return scene.status();
+    out.push_back(scene->request);
+  } else {
+    auto ds = data::ReadDataset(absl::GetFlag(FLAGS_data), ModelConfig{});
+    if (!ds.ok()) return ds.status();
+    const size_t n = std::min<size_t>(absl::GetFlag(FLAGS_max_scenes), ds->samples.size());
+    for (size_t i = 0; i < n; ++i) {
+      const auto& s = ds->samples[i * ds->samples.size() / n];
+      out.push_back(SceneFromSample(s.scene, s.future, std::to_string(s.vehicle)).request);
+    }
   }
+  for (size_t i = 0; i < out.size(); ++i) {
+    if (auto s = ApplyOptions(&out[i]); !s.ok()) return s;
+    out[i].set_seed(absl::GetFlag(FLAGS_seed) + i);
+  }
+  return out;
+}
+
+int Load() {
+  LoadOptions o;
+  auto channel = Channel();
+  if (!channel.ok()) return Fail(channel.status().ToString());
+  o.channel = *channel;
+  o.address = absl::GetFlag(FLAGS_address);
+  auto requests = LoadRequests();
+  if (!requests.ok()) return Fail(requests.status().ToString());
+  o.requests = std::move(*requests);
   o.rate = absl::GetFlag(FLAGS_rate);
   o.duration_s = absl::GetFlag(FLAGS_duration);
   o.warmup_s = absl::GetFlag(FLAGS_warmup);
@@ -210,8 +238,6 @@ int Load() {
     o.concurrency = c;
     LoadReport r = RunLoad(o);
     auto j = r.ToJson();
-    j["concurrency"] = c;
-    j["rate"] = o.rate;
     all.push_back(j);
     errors_total += static_cast<int>(r.completed - r.ok);
     if (levels.size() > 1)
@@ -222,12 +248,17 @@ int Load() {
       std::printf("%s", r.ToText().c_str());
     std::fflush(stdout);
   }
-  if (!absl::GetFlag(FLAGS_json_out).empty()) WriteFile(absl::GetFlag(FLAGS_json_out), all.dump(2) + "\n");
+  if (!absl::GetFlag(FLAGS_json_out).empty() && !WriteFile(absl::GetFlag(FLAGS_json_out), all.dump(2) + "\n"))
+    return Fail("cannot write --json_out");
+  if (!absl::GetFlag(FLAGS_html_out).empty() && !WriteFile(absl::GetFlag(FLAGS_html_out), RenderLoadHtml(all)))
+    return Fail("cannot write --html_out");
   return errors_total == 0 ? 0 : 3;
 }
 
 int Health() {
-  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(Target(), grpc::InsecureChannelCredentials()));
+  auto channel = Channel();
+  if (!channel.ok()) return Fail(channel.status().ToString());
+  auto stub = grpc::health::v1::Health::NewStub(*channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
   grpc::health::v1::HealthCheckResponse r;

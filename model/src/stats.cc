@@ -8,16 +8,17 @@ namespace {
 
 constexpr double kChi2_2dof_95 = 5.991464547107979;  // P(chi2_2 <= x) = 0.95
 
+}  // namespace
+
 double Percentile(std::vector<double>& v, double q) {
   // Linear interpolation between order statistics (numpy's default).
+  if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   const double pos = q * (v.size() - 1);
   const size_t lo = static_cast<size_t>(std::floor(pos));
   const size_t hi = std::min(lo + 1, v.size() - 1);
   return v[lo] + (pos - lo) * (v[hi] - v[lo]);
 }
-
-}  // namespace
 
 Point HeadingOf(const std::vector<Point>& h) {
   if (h.size() < 2) return {1, 0};

@@ -25,4 +25,8 @@ std::vector<StepStats> ComputeStepStats(const std::vector<std::vector<Point>>& s
 // Heading of a target: its last displacement.
 Point HeadingOf(const std::vector<Point>& history);
 
+// The q-quantile (0..1) of v, interpolating linearly between order statistics like numpy's
+// default; sorts v in place. 0 for an empty v.
+double Percentile(std::vector<double>& v, double q);
+
 }  // namespace equidiff
