@@ -1,4 +1,13 @@
-# The model library: pure math and file loading, no gRPC, no threads.
+# The thread pool that splits one diffusion step's rows across cores (DiffusionBatch's
+# step_threads): the only threads below the server.
+add_library(equidiff_worker_pool src/worker_pool.cc)
+target_include_directories(equidiff_worker_pool PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+find_package(Threads REQUIRED)
+target_link_libraries(equidiff_worker_pool PUBLIC Threads::Threads)
+target_compile_options(equidiff_worker_pool PRIVATE -Wall -Wextra)
+
+# The model library: pure math and file loading, no gRPC; it starts no threads of its own
+# (a DiffusionBatch with step_threads > 1 uses equidiff_worker_pool's).
 add_library(equidiff_model
   src/config.cc
   src/safetensors.cc
@@ -10,7 +19,6 @@ add_library(equidiff_model
   src/schedule.cc
   src/noise.cc
   src/diffusion_batch.cc
-  src/worker_pool.cc
   src/engine.cc
   src/stats.cc
   src/file_sha256.cc
@@ -21,6 +29,6 @@ target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 # kernel of gemm.h, so a result does not depend on what else is in the product.
 target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
 target_link_libraries(equidiff_model
-  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
+  PUBLIC equidiff_worker_pool Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
   PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
 target_compile_options(equidiff_model PRIVATE -Wall -Wextra)

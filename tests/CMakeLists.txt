@@ -86,6 +86,11 @@ target_compile_definitions(server_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
 add_test(NAME server_test COMMAND server_test)
 
+# The scheduler alone on a manual clock (no gRPC, no sleeping on the wall clock).
+add_executable(scheduler_test scheduler_test.cc)
+target_link_libraries(scheduler_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
+add_test(NAME scheduler_test COMMAND scheduler_test)
+
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME client_test COMMAND client_test)

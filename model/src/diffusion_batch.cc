@@ -93,9 +93,19 @@ void DiffusionBatch::RunPart(void* self, int part) {
 }
 
 void DiffusionBatch::Positions(int slot, double* out) const {
+  std::vector<Point> traj;
+  Trajectory(slot, traj);
+  for (size_t t = 0; t < traj.size(); ++t) {
+    out[2 * t] = traj[t].x;
+    out[2 * t + 1] = traj[t].y;
+  }
+}
+
+void DiffusionBatch::Trajectory(int slot, std::vector<Point>& out) const {
   const ModelConfig& cfg = p_.config;
   const SceneContext& ctx = *slots_[slot].spec.ctx;
   const bool residual = cfg.parameterisation == Parameterisation::kCvResidual;
+  out.resize(cfg.future_len);
   // Accumulate in float like the twin's cumsum, then place in the world frame in double.
   float sx = 0, sy = 0;
   const float scale = static_cast<float>(cfg.future_scale);
@@ -107,8 +117,17 @@ void DiffusionBatch::Positions(int slot, double* out) const {
     }
     sx += ox;
     sy += oy;
-    out[2 * t] = ctx.now.x + sx;
-    out[2 * t + 1] = ctx.now.y + sy;
+    out[t] = {ctx.now.x + sx, ctx.now.y + sy};
+  }
+}
+
+void DiffusionBatch::HarvestFinished(const std::function<void(const RowSpec&, std::vector<Point>&&)>& take) {
+  const std::vector<int> done = finished_;  // Remove() edits finished_
+  for (int slot : done) {
+    std::vector<Point> traj;
+    Trajectory(slot, traj);
+    take(slots_[slot].spec, std::move(traj));
+    Remove(slot);
   }
 }
 

@@ -107,21 +107,15 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
 
   DiffusionBatch batch(params_, max_rows, threads);
-  std::vector<double> pos(2 * config().future_len);
   while (!pending.empty() || batch.active() > 0) {
     while (!pending.empty() && !batch.full()) {
       batch.Add(pending.front());
       pending.pop_front();
     }
     batch.Step();
-    const std::vector<int> done = batch.finished();
-    for (int slot : done) {
-      const uint64_t tag = batch.spec(slot).tag;
-      batch.Positions(slot, pos.data());
-      auto& out = results[tag >> 32].samples[tag & 0xffffffffu];
-      for (int t = 0; t < config().future_len; ++t) out[t] = {pos[2 * t], pos[2 * t + 1]};
-      batch.Remove(slot);
-    }
+    batch.HarvestFinished([&](const RowSpec& row, std::vector<Point>&& traj) {
+      results[row.tag >> 32].samples[row.tag & 0xffffffffu] = std::move(traj);
+    });
   }
   return results;
 }

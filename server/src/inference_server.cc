@@ -68,7 +68,7 @@ void InferenceServer::Shutdown(std::chrono::milliseconds grace) {
     spdlog::info("shutting down: draining for up to {} ms", grace.count());
     server_->GetHealthCheckService()->SetServingStatus(false);
     service_->SetServing(false);
-    const auto deadline = Clock::now() + grace;
+    const auto deadline = scheduler_->clock().Now() + grace;
     const bool drained = scheduler_->Drain(deadline);
     if (!drained) spdlog::warn("drain deadline passed: remaining requests were cancelled");
     server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));

@@ -100,7 +100,6 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
   for (int ti : targets) {
     PreparedTarget t;
     t.id = req.agents(ti).id();
-    t.scene.target = tracks[ti];
     t.ref.agent = ti;
     // A vehicle seen only "now" has no motion to encode: not a neighbour (docs/model.md#scene).
     std::vector<std::vector<Point>> candidates;
@@ -110,11 +109,8 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
         candidates.push_back(tracks[j]);
         agent_of.push_back(j);
       }
-    for (int c : SelectNeighbourIndices(t.scene.target, candidates, cfg)) {
-      t.ref.neighbours.push_back(agent_of[c]);
-      t.scene.neighbours.push_back(tracks[agent_of[c]]);
-    }
-    t.heading = HeadingOf(t.scene.target);
+    for (int c : SelectNeighbourIndices(tracks[ti], candidates, cfg)) t.ref.neighbours.push_back(agent_of[c]);
+    t.heading = HeadingOf(tracks[ti]);
     out.targets.push_back(std::move(t));
   }
   out.agents = std::move(tracks);

@@ -20,7 +20,7 @@ void BuildResponse(const Work& w, double dt, const std::string& model_version, v
     const PreparedTarget& target = w.request.targets[i];
     auto* tp = out->add_targets();
     tp->set_id(target.id);
-    tp->set_num_neighbours(static_cast<int>(target.scene.neighbours.size()));
+    tp->set_num_neighbours(static_cast<int>(target.ref.neighbours.size()));
     for (const StepStats& s : ComputeStepStats(w.samples[i], target.heading, dt)) {
       auto* st = tp->add_steps();
       st->set_t(s.t);
@@ -45,7 +45,7 @@ void BuildResponse(const Work& w, double dt, const std::string& model_version, v
   t->set_queue_ms(w.queue_ms);
   t->set_context_ms(w.context_ms);
   t->set_diffusion_ms(w.diffusion_ms);
-  t->set_total_ms(std::chrono::duration<double, std::milli>(Clock::now() - w.accepted).count());
+  t->set_total_ms(w.total_ms);
   out->set_model_version(model_version);
 }
 

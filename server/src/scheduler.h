@@ -1,19 +1,21 @@
-// Iteration-level batching across requests. Each compute thread owns a DiffusionBatch of at
-// most max_batch_rows sample rows; between two diffusion steps it removes finished, cancelled
-// and expired rows and admits rows of queued requests, so a new request joins a running batch
-// at the next step instead of waiting for the batch to drain. Scenes are encoded once, when
-// their request is admitted. Results do not depend on batching (tested bit for bit).
+// Iteration-level batching across requests. Each compute thread owns a BatchRunner (a
+// DiffusionBatch of at most max_batch_rows sample rows); between two diffusion steps it removes
+// finished, cancelled and expired rows and admits rows of queued requests, so a new request
+// joins a running batch at the next step instead of waiting for the batch to drain. Scenes are
+// encoded once, when their request is admitted. Results do not depend on batching (tested bit
+// for bit).
 #pragma once
 
-#include <condition_variable>
-#include <deque>
 #include <memory>
-#include <mutex>
 #include <thread>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "batch_runner.h"
 #include "equidiff/engine.h"
 #include "metrics.h"
+#include "request_queue.h"
 #include "work.h"
 
 namespace equidiff::server {
@@ -25,6 +27,7 @@ struct SchedulerOptions {
   int max_queue_size = 256;  // requests accepted but not yet admitted
   int compute_threads = 1;
   int step_threads = 1;  // threads that share each compute thread's diffusion steps
+  const TimeSource* clock = nullptr;  // nullptr: the steady clock
 };
 
 class Scheduler {
@@ -38,20 +41,30 @@ class Scheduler {
   // then cancels the rest (UNAVAILABLE). Returns true if everything finished in time.
   bool Drain(Clock::time_point deadline);
   int queue_depth() const;
+  const TimeSource& clock() const { return clock_; }
 
  private:
+  // What one compute thread takes from the queue before its next step.
+  struct Intake {
+    std::vector<std::shared_ptr<Work>> fresh;  // to start, or to reject (expired, cancelled)
+    bool stopping = false;
+  };
   void Loop(int thread_index);
-  void Admit(std::shared_ptr<Work>& work, DiffusionBatch& batch, std::vector<std::shared_ptr<Work>>& active);
-  void Finish(Work& work, DiffusionBatch& batch, const absl::Status& status);
+  Intake TakeRequests(const BatchRunner& runner);
+  void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void Finish(Work& work, const absl::Status& status);
 
   const Engine& engine_;
   const SchedulerOptions options_;
   Metrics* metrics_;
-  mutable std::mutex mu_;
-  std::condition_variable cv_, idle_cv_;
-  std::deque<std::shared_ptr<Work>> queue_;
-  int in_flight_ = 0;  // accepted and not finished
-  bool accepting_ = true, stop_ = false;
+  const TimeSource& clock_;
+  mutable absl::Mutex mu_;
+  absl::CondVar work_cv_;  // a request arrived, or stop_
+  absl::CondVar idle_cv_;  // in_flight_ reached 0
+  RequestQueue queue_ ABSL_GUARDED_BY(mu_);
+  int in_flight_ ABSL_GUARDED_BY(mu_) = 0;  // accepted and not finished
+  bool accepting_ ABSL_GUARDED_BY(mu_) = true;
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> threads_;
 };
 

@@ -90,7 +90,8 @@ absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackSe
   work->request = std::move(*prepared);
   const auto deadline = ctx->deadline();
   if (deadline < std::chrono::system_clock::time_point::max() - std::chrono::hours(24 * 365))
-    work->deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(deadline - std::chrono::system_clock::now());
+    work->deadline = scheduler_->clock().Now() +
+                     std::chrono::duration_cast<Clock::duration>(deadline - std::chrono::system_clock::now());
   return work;
 }
 

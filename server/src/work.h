@@ -1,27 +1,26 @@
 // One accepted request on its way through the scheduler: its prepared scenes, its rows'
 // progress, its deadline and cancellation flag, and the callbacks that report back to the
-// gRPC layer. Owned jointly (shared_ptr) by the handler and the scheduler.
+// gRPC layer. Owned jointly (shared_ptr) by the handler and the scheduler. No protobuf here:
+// the service layer alone turns requests and results into messages.
 #pragma once
 
 #include <atomic>
-#include <chrono>
 #include <functional>
 #include <optional>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "clock.h"
 #include "equidiff/engine.h"
-#include "request_parser.h"
+#include "prepared_request.h"
 
 namespace equidiff::server {
 
-using Clock = std::chrono::steady_clock;
-
 struct Work {
   PreparedRequest request;
-  std::optional<Clock::time_point> deadline;
+  std::optional<Clock::time_point> deadline;  // on the scheduler's clock
   std::atomic<bool> cancelled{false};
-  Clock::time_point accepted = Clock::now();
+  Clock::time_point accepted;  // set by Scheduler::Submit
 
   // Called on a scheduler thread. on_snapshot (optional) after every request.snapshot_every
   // iterations; on_done exactly once, with OK and `samples` filled, or the error.
@@ -36,10 +35,20 @@ struct Work {
   std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
   int next_row = 0;        // rows below this have been admitted
   int rows_done = 0;
-  double queue_ms = 0, context_ms = 0, diffusion_ms = 0;
+  double queue_ms = 0, context_ms = 0, diffusion_ms = 0, total_ms = 0;
   Clock::time_point diffusion_start;
 
   int total_rows() const { return static_cast<int>(request.targets.size()) * request.samples; }
+  int rows_waiting() const { return total_rows() - next_row; }
 };
+
+// gRPC cancels a call when its deadline passes, and our copy of the deadline (converted from
+// the system clock) can lag the real one by a little: a cancellation this close to the
+// deadline is reported as the deadline.
+inline constexpr auto kDeadlineSlack = std::chrono::milliseconds(20);
+
+inline bool Expired(const Work& w, Clock::time_point now) {
+  return w.deadline && (now > *w.deadline || (w.cancelled && now > *w.deadline - kDeadlineSlack));
+}
 
 }  // namespace equidiff::server

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "Eigen/Core"
@@ -50,6 +51,11 @@ class DiffusionBatch {
   const float* state(int slot) const { return x_.col(slot).data(); }
   // World positions of a slot's current state read as x_0 (future_len points, x then y).
   void Positions(int slot, double* out) const;
+  // The same positions as a trajectory (resized to future_len points).
+  void Trajectory(int slot, std::vector<Point>& out) const;
+  // Hands every finished row to take(spec, trajectory) and removes it: the one place where
+  // results leave a batch (the offline Engine::Run and the server's scheduler both use it).
+  void HarvestFinished(const std::function<void(const RowSpec&, std::vector<Point>&&)>& take);
 
  private:
   struct Slot {

@@ -1,0 +1,152 @@
+#include "batch_runner.h"
+
+#include "spdlog/spdlog.h"
+
+namespace equidiff::server {
+namespace {
+
+double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
+
+}  // namespace
+
+BatchRunner::BatchRunner(const Engine& engine, int max_rows, int step_threads, Metrics* metrics,
+                         const TimeSource& clock, FinishFn finish)
+    : engine_(engine),
+      metrics_(metrics),
+      clock_(clock),
+      finish_(std::move(finish)),
+      batch_(engine.params(), max_rows, step_threads) {}
+
+int BatchRunner::room() const {
+  int room = batch_.capacity() - batch_.active();
+  for (const auto& w : active_) room -= w->rows_waiting();
+  return room;
+}
+
+void BatchRunner::Finish(Work& work, const absl::Status& status) {
+  for (int& slot : work.slots)
+    if (slot >= 0) {
+      batch_.Remove(slot);
+      slot = -1;
+    }
+  const auto now = clock_.Now();
+  if (work.diffusion_start != Clock::time_point{}) work.diffusion_ms = Ms(now - work.diffusion_start);
+  work.total_ms = Ms(now - work.accepted);
+  if (status.ok()) {
+    metrics_->SamplesDone(work.total_rows());
+    metrics_->RequestCompute(work.diffusion_ms / 1e3);
+  }
+  finish_(work, status);
+}
+
+void BatchRunner::Start(std::shared_ptr<Work> w) {
+  // Deadline first: an expired call is also cancelled by gRPC, and the deadline is the cause.
+  if (Expired(*w, clock_.Now())) return Finish(*w, absl::DeadlineExceededError("deadline passed while queued"));
+  if (w->cancelled) return Finish(*w, absl::CancelledError("cancelled by the client while queued"));
+  const auto t0 = clock_.Now();
+  w->queue_ms = Ms(t0 - w->accepted);
+  metrics_->QueueTime(w->queue_ms / 1e3);
+  auto schedule = engine_.MakeSchedule(w->request.sampler);
+  if (!schedule.ok()) return Finish(*w, schedule.status());
+  w->schedule = std::move(*schedule);
+  // Each agent's GRU runs once for the whole request, shared by every target it is near.
+  std::vector<TargetRef> refs;
+  for (const auto& t : w->request.targets) refs.push_back(t.ref);
+  auto contexts = engine_.EncodeTargets(w->request.agents, refs);
+  if (!contexts.ok()) return Finish(*w, contexts.status());
+  w->contexts = std::move(*contexts);
+  w->samples.assign(w->request.targets.size(), std::vector<std::vector<Point>>(w->request.samples));
+  w->slots.assign(w->total_rows(), -1);
+  w->context_ms = Ms(clock_.Now() - t0);
+  w->diffusion_start = clock_.Now();
+  active_.push_back(std::move(w));
+}
+
+void BatchRunner::FillRows() {
+  for (auto& w : active_) {
+    const int per_target = w->request.samples;
+    while (w->next_row < w->total_rows() && !batch_.full()) {
+      const int r = w->next_row++;
+      const int target = r / per_target, sample = r % per_target;
+      RowSpec spec{&w->contexts[target], &w->schedule, w->request.seed + static_cast<uint64_t>(target),
+                   static_cast<uint64_t>(sample), nullptr, static_cast<uint64_t>(r)};
+      w->slots[r] = batch_.Add(spec);
+    }
+  }
+  ReportActiveRows();
+}
+
+void BatchRunner::Step() {
+  const auto t0 = clock_.Now();
+  const int rows = batch_.active();
+  batch_.Step();
+  metrics_->BatchStep(rows, std::chrono::duration<double>(clock_.Now() - t0).count());
+  spdlog::trace("step: {} rows, {} requests", rows, active_.size());
+  Harvest();
+  Retire();
+  ReportActiveRows();
+}
+
+void BatchRunner::Harvest() {
+  batch_.HarvestFinished([&](const RowSpec& row, std::vector<Point>&& traj) {
+    const int r = static_cast<int>(row.tag);
+    for (auto& w : active_)
+      if (r < w->total_rows() && w->slots[r] >= 0 && &w->schedule == row.schedule) {
+        w->samples[r / w->request.samples][r % w->request.samples] = std::move(traj);
+        w->slots[r] = -1;
+        ++w->rows_done;
+        return;
+      }
+  });
+}
+
+// The current state of every running row of the request, read as trajectories.
+void BatchRunner::SendSnapshot(Work& w) {
+  const int iteration = batch_.iteration(w.slots[0]);
+  if (iteration % w.request.snapshot_every != 0) return;
+  Work::States states(w.request.targets.size());
+  for (int r = 0; r < w.total_rows(); ++r) {
+    if (w.slots[r] < 0) continue;
+    std::vector<Point> traj;
+    batch_.Trajectory(w.slots[r], traj);
+    states[r / w.request.samples].push_back(std::move(traj));
+  }
+  const int next_k = iteration < w.schedule.iterations() ? w.schedule.timesteps[iteration] : -1;
+  w.on_snapshot(w, iteration, next_k, states);
+}
+
+void BatchRunner::Retire() {
+  const auto now = clock_.Now();
+  for (auto it = active_.begin(); it != active_.end();) {
+    Work& w = **it;
+    std::optional<absl::Status> end;
+    if (w.rows_done == w.total_rows()) {
+      end = absl::OkStatus();
+    } else if (Expired(w, now)) {
+      end = absl::DeadlineExceededError("deadline passed during diffusion");
+    } else if (w.cancelled) {
+      end = absl::CancelledError("cancelled by the client during diffusion");
+    } else if (w.on_snapshot && w.slots[0] >= 0) {
+      SendSnapshot(w);
+    }
+    if (end) {
+      Finish(w, *end);
+      it = active_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+}
+
+void BatchRunner::AbortAll(const absl::Status& status) {
+  for (auto& w : active_) Finish(*w, status);
+  active_.clear();
+  ReportActiveRows();
+}
+
+void BatchRunner::ReportActiveRows() {
+  metrics_->SetActiveRows(batch_.active());
+  reported_rows_ = batch_.active();
+}
+
+}  // namespace equidiff::server

@@ -1,0 +1,50 @@
+#include "request_queue.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace equidiff::server {
+
+absl::Status RequestQueue::Push(std::shared_ptr<Work> work) {
+  if (size() >= max_requests_)
+    return absl::ResourceExhaustedError(
+        absl::StrCat("queue full: ", size(), " requests waiting (--max_queue_size=", max_requests_, ")"));
+  queue_.push_back(std::move(work));
+  return absl::OkStatus();
+}
+
+int RequestQueue::rows() const {
+  int n = 0;
+  for (const auto& w : queue_) n += w->total_rows();
+  return n;
+}
+
+std::vector<std::shared_ptr<Work>> RequestQueue::TakeDropped(Clock::time_point now) {
+  std::vector<std::shared_ptr<Work>> out;
+  for (auto it = queue_.begin(); it != queue_.end();) {
+    if ((*it)->cancelled || Expired(**it, now)) {
+      out.push_back(std::move(*it));
+      it = queue_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  return out;
+}
+
+std::vector<std::shared_ptr<Work>> RequestQueue::TakeForRoom(int room) {
+  std::vector<std::shared_ptr<Work>> out;
+  while (!queue_.empty() && room > 0) {
+    room -= queue_.front()->total_rows();
+    out.push_back(std::move(queue_.front()));
+    queue_.pop_front();
+  }
+  return out;
+}
+
+std::vector<std::shared_ptr<Work>> RequestQueue::TakeAll() {
+  std::vector<std::shared_ptr<Work>> out(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
+  queue_.clear();
+  return out;
+}
+
+}  // namespace equidiff::server

@@ -1,0 +1,130 @@
+// The scheduler on its own (no gRPC), on a manual clock: deadlines in the queue and during
+// diffusion, and the idle thread's queue delay, are tested by moving time forward, not by
+// sleeping. Results still equal the offline engine's bit for bit.
+#include <future>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "scheduler.h"
+#include "support/test_scenes.h"
+
+namespace equidiff::server {
+namespace {
+
+using ::testing::HasSubstr;
+using namespace std::chrono_literals;
+
+// A scene as a prepared one-target request: agent 0 the target, the rest its neighbours.
+std::shared_ptr<Work> WorkFor(const Scene& s, int samples, SamplerSpec sampler) {
+  auto w = std::make_shared<Work>();
+  w->request.agents.push_back(s.target);
+  PreparedTarget t{"t", {0, {}}, {}};
+  for (size_t j = 0; j < s.neighbours.size(); ++j) {
+    w->request.agents.push_back(s.neighbours[j]);
+    t.ref.neighbours.push_back(static_cast<int>(j) + 1);
+  }
+  w->request.targets.push_back(t);
+  w->request.samples = samples;
+  w->request.seed = 7;
+  w->request.sampler = sampler;
+  return w;
+}
+
+// Resolves with the request's final status.
+std::future<absl::Status> Watch(Work& w) {
+  auto done = std::make_shared<std::promise<absl::Status>>();
+  w.on_done = [done](const absl::Status& s, Work&) { done->set_value(s); };
+  return done->get_future();
+}
+
+class SchedulerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    engine_ = testing::LoadFixtureEngine();
+    ASSERT_NE(engine_, nullptr);
+  }
+  std::unique_ptr<Scheduler> Make(SchedulerOptions o) {
+    o.clock = &clock_;
+    return std::make_unique<Scheduler>(*engine_, o, &metrics_);
+  }
+  std::unique_ptr<Engine> engine_;
+  ManualClock clock_;
+  Metrics metrics_;
+  std::mt19937 gen_{3};
+};
+
+TEST_F(SchedulerTest, DeadlinesExpireInTheQueueAndDuringDiffusionAsTheClockMoves) {
+  SchedulerOptions o;
+  o.max_batch_rows = 1;  // 1000 DDPM rows one at a time: runs far longer than this test
+  o.max_queue_delay_ms = 0;
+  auto scheduler = Make(o);
+  auto running = WorkFor(testing::RandomScene(gen_, 2), 1000, {});
+  running->deadline = clock_.Now() + 500ms;
+  auto running_done = Watch(*running);
+  ASSERT_TRUE(scheduler->Submit(running).ok());
+  auto queued = WorkFor(testing::RandomScene(gen_, 2), 2, {});
+  queued->deadline = clock_.Now() + 100ms;
+  auto queued_done = Watch(*queued);
+  ASSERT_TRUE(scheduler->Submit(queued).ok());
+  // No time passes: both are still there (the running one mid-diffusion, the other queued).
+  EXPECT_EQ(queued_done.wait_for(50ms), std::future_status::timeout);
+  clock_.Advance(200ms);
+  const absl::Status q = queued_done.get();
+  EXPECT_EQ(q.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(q.message()), HasSubstr("while queued"));
+  EXPECT_EQ(running_done.wait_for(0ms), std::future_status::timeout);
+  clock_.Advance(400ms);
+  const absl::Status r = running_done.get();
+  EXPECT_EQ(r.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(r.message()), HasSubstr("during diffusion"));
+}
+
+TEST_F(SchedulerTest, IdleThreadWaitsTheQueueDelayThenStartsBothRequestsInOneStep) {
+  SchedulerOptions o;
+  o.max_queue_delay_ms = 1000;
+  auto scheduler = Make(o);
+  const SamplerSpec ddim{SamplerKind::kDdim, 5};
+  const Scene sa = testing::RandomScene(gen_, 2), sb = testing::RandomScene(gen_, 3);
+  auto a = WorkFor(sa, 3, ddim), b = WorkFor(sb, 4, ddim);
+  auto a_done = Watch(*a), b_done = Watch(*b);
+  ASSERT_TRUE(scheduler->Submit(a).ok());
+  clock_.Advance(10ms);
+  ASSERT_TRUE(scheduler->Submit(b).ok());
+  // Until the delay runs out on the scheduler's clock, nothing starts.
+  EXPECT_EQ(a_done.wait_for(50ms), std::future_status::timeout);
+  clock_.Advance(1000ms);
+  ASSERT_TRUE(a_done.get().ok());
+  ASSERT_TRUE(b_done.get().ok());
+  EXPECT_DOUBLE_EQ(a->queue_ms, 1000 + 10);  // waited the whole delay, counted from its arrival
+  EXPECT_DOUBLE_EQ(b->queue_ms, 1000);
+  EXPECT_EQ(a->diffusion_start, b->diffusion_start);  // admitted together
+  // Batched together, each still gets its offline result bit for bit.
+  for (auto [w, s] : {std::pair{a.get(), &sa}, std::pair{b.get(), &sb}}) {
+    auto want = engine_->Run({{*s, w->request.samples, 7, ddim}});
+    ASSERT_TRUE(want.ok());
+    for (int i = 0; i < w->request.samples; ++i)
+      for (size_t t = 0; t < want->at(0).samples[i].size(); ++t) {
+        ASSERT_EQ(w->samples[0][i][t].x, (*want)[0].samples[i][t].x);
+        ASSERT_EQ(w->samples[0][i][t].y, (*want)[0].samples[i][t].y);
+      }
+  }
+}
+
+TEST_F(SchedulerTest, DrainWaitsOnTheSchedulersClock) {
+  SchedulerOptions o;
+  o.max_batch_rows = 1;
+  o.max_queue_delay_ms = 0;
+  auto scheduler = Make(o);
+  auto w = WorkFor(testing::RandomScene(gen_, 2), 1000, {});
+  auto done = Watch(*w);
+  ASSERT_TRUE(scheduler->Submit(w).ok());
+  auto drained = std::async(std::launch::async, [&] { return scheduler->Drain(clock_.Now() + 1s); });
+  EXPECT_EQ(drained.wait_for(50ms), std::future_status::timeout);  // the grace period has not passed
+  clock_.Advance(2s);
+  EXPECT_FALSE(drained.get());
+  EXPECT_EQ(done.get().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(scheduler->Submit(WorkFor(testing::RandomScene(gen_, 1), 1, {})).code(), absl::StatusCode::kUnavailable);
+}
+
+}  // namespace
+}  // namespace equidiff::server
