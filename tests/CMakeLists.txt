@@ -86,6 +86,20 @@ target_compile_definitions(server_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
 add_test(NAME server_test COMMAND server_test)
 
+add_executable(server_hardening_test server_hardening_test.cc)
+target_link_libraries(server_hardening_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+target_compile_definitions(server_hardening_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
+add_test(NAME server_hardening_test COMMAND server_hardening_test)
+
+# equidiff_server as a child process (exit codes, descriptor exhaustion under a low RLIMIT_NOFILE).
+add_executable(server_process_test server_process_test.cc)
+target_link_libraries(server_process_test PRIVATE equidiff_proto gRPC::grpc++ GTest::gmock GTest::gtest_main)
+target_compile_definitions(server_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+  EQUIDIFF_FIXTURE_WEIGHTS="${EQUIDIFF_FIXTURE_DIR}/parity_weights.safetensors")
+add_dependencies(server_process_test equidiff_server)
+add_test(NAME server_process_test COMMAND server_process_test)
+
 # The scheduler alone on a manual clock (no gRPC, no sleeping on the wall clock).
 add_executable(scheduler_test scheduler_test.cc)
 target_link_libraries(scheduler_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)

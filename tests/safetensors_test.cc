@@ -2,6 +2,7 @@
 // byte offset, never a crash (CI also runs this under ASan + UBSan).
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "equidiff/engine.h"
@@ -184,14 +185,41 @@ TEST_F(LoaderTest, GatEdgeOption) {
   EXPECT_THAT(std::string(Load(Build(eps, data_)).message()), HasSubstr("'gat_heading_eps' must be > 0"));
 }
 
-TEST_F(LoaderTest, RandomCorruptionNeverCrashes) {
+// Weights that are NaN or Inf would serve NaN: refused at load, naming the tensor.
+TEST_F(LoaderTest, NonFiniteWeightsAreRefusedNamingTheTensor) {
+  for (float bad : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
+    std::string d = data_;
+    const uint64_t begin = header_.at("step_in.bias").at("data_offsets")[0].get<uint64_t>();
+    std::memcpy(d.data() + begin + 4 * 3, &bad, 4);  // step_in.bias[3]
+    auto s = Load(Build(header_, d));
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(s.message()), HasSubstr("tensor 'step_in.bias' holds a non-finite value"));
+    EXPECT_THAT(std::string(s.message()), HasSubstr("at flat index 3"));
+  }
+}
+
+// Random bytes changed in the header and the data: every load ends in OK or in an
+// INVALID_ARGUMENT that names the file or the weights, never a crash, a hang or another
+// code; and the corruption is noticed often enough that the checks are doing something.
+TEST_F(LoaderTest, RandomCorruptionGivesANamedErrorOrALoadableFile) {
   std::mt19937 gen(1);
+  const size_t header_end = 8 + header_.dump().size();
+  int refused = 0;
   for (int i = 0; i < 300; ++i) {
     std::string b = bytes_;
-    std::uniform_int_distribution<size_t> pos(0, std::min<size_t>(b.size() - 1, 8 + header_.dump().size()));
+    // Half the runs corrupt the length and header, half anywhere (the data included).
+    std::uniform_int_distribution<size_t> pos(0, i % 2 ? b.size() - 1 : std::min(b.size() - 1, header_end));
     for (int j = 0; j < 3; ++j) b[pos(gen)] = static_cast<char>(gen());
-    (void)Load(b);  // any status is fine; crashing or hanging is not
+    const absl::Status s = Load(b);
+    if (s.ok()) continue;
+    ++refused;
+    const std::string m(s.message());
+    EXPECT_TRUE(s.code() == absl::StatusCode::kInvalidArgument || s.code() == absl::StatusCode::kUnimplemented)
+        << "run " << i << ": " << s;
+    EXPECT_TRUE(m.rfind("test.safetensors: ", 0) == 0 || m.rfind("weights: ", 0) == 0 || m.find("config") != std::string::npos)
+        << "run " << i << ": the message names neither the file nor the weights: " << m;
   }
+  EXPECT_GT(refused, 100) << "most corruptions of the header must be noticed";
 }
 
 }  // namespace

@@ -353,6 +353,7 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   // Wait until the request is in diffusion (however slow this machine is right now).
   for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_THAT(server->metrics().Render(), HasSubstr("equidiff_active_rows 4")) << "the request never reached diffusion";
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
   auto stopping = std::async(std::launch::async, [&] { server->Shutdown(std::chrono::seconds(20)); });
@@ -360,7 +361,8 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   grpc::ClientContext hctx;
   grpc::health::v1::HealthCheckResponse h;
   auto hs = health->Check(&hctx, {}, &h);
-  if (hs.ok()) EXPECT_EQ(h.status(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  ASSERT_TRUE(hs.ok()) << "health must answer while draining: " << hs.error_message();
+  EXPECT_EQ(h.status(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
   grpc::ClientContext ctx;
   v1::PredictResponse resp;
   auto late = Stub(port)->Predict(&ctx, req, &resp);

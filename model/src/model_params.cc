@@ -34,6 +34,12 @@ class Binder {
       return absl::InvalidArgumentError(absl::StrCat("weights: tensor '", name, "' has shape ",
                                                      ShapeString(it->second.shape), ", expected ",
                                                      ShapeString(shape)));
+    // A NaN or Inf weight would make every prediction NaN: refuse the file at load instead.
+    const std::vector<float>& v = it->second.values;
+    for (size_t i = 0; i < v.size(); ++i)
+      if (!std::isfinite(v[i]))
+        return absl::InvalidArgumentError(absl::StrCat("weights: tensor '", name, "' holds a non-finite value (",
+                                                       v[i], ") at flat index ", i));
     return &it->second;
   }
   absl::Status CheckNoExtra() const {

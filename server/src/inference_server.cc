@@ -1,5 +1,7 @@
 #include "inference_server.h"
 
+#include <unistd.h>
+
 #include <fstream>
 
 #include "absl/strings/str_cat.h"
@@ -7,10 +9,21 @@
 #include "equidiff/file_sha256.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
-#include "httplib.h"
+#include "listen_address.h"
 #include "spdlog/spdlog.h"
 
 namespace equidiff::server {
+namespace {
+
+// Health answers for the whole server ("") and for the service by its full name, which is
+// what grpc_health_probe -service and Kubernetes' gRPC probe with a service field ask for.
+void SetHealth(grpc::Server& server, bool serving) {
+  auto* health = server.GetHealthCheckService();
+  health->SetServingStatus(serving);
+  health->SetServingStatus(v1::EquiDiff::service_full_name(), serving);
+}
+
+}  // namespace
 
 absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const std::string& weights_path,
                                                                         ServerOptions options) {
@@ -30,52 +43,55 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   info.limits = options.limits;
   s->service_ = std::make_unique<EquiDiffService>(*s->engine_, s->scheduler_.get(), &s->metrics_, info);
 
+  auto credentials = MakeServerCredentials(options.tls);
+  if (!credentials.ok()) return credentials.status();
+  auto address = ParseHostPort(options.address, "--address");
+  if (!address.ok()) return address.status();
+  auto listen_fd = BindListener(*address, "--address");
+  if (!listen_fd.ok()) return listen_fd.status();
+  s->port_ = BoundPort(*listen_fd);
+  if (!options.metrics_address.empty()) {
+    auto http = HttpEndpoint::Start(options.metrics_address, &s->metrics_, [p = s.get()] { return p->serving_.load(); });
+    if (!http.ok()) {
+      close(*listen_fd);
+      return http.status();
+    }
+    s->http_ = std::move(*http);
+    s->metrics_port_ = s->http_->port();
+  }
+
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options.address, grpc::InsecureServerCredentials(), &s->port_);
+  auto grpc_side = builder.experimental().AddExternalConnectionAcceptor(
+      grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, *credentials);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.RegisterService(s->service_.get());
+  s->acceptor_ = std::make_unique<ConnectionAcceptor>(*listen_fd, std::move(grpc_side));
   s->server_ = builder.BuildAndStart();
-  if (!s->server_ || s->port_ == 0)
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", options.address));
-  s->server_->GetHealthCheckService()->SetServingStatus(true);
+  if (!s->server_) return absl::UnavailableError(absl::StrCat("--address ", options.address, ": gRPC did not start"));
+  s->acceptor_->Start();
+  SetHealth(*s->server_, true);
   s->service_->SetServing(true);
-
-  if (!options.metrics_address.empty()) {
-    std::vector<std::string> hp = absl::StrSplit(options.metrics_address, absl::MaxSplits(':', 1));
-    if (hp.size() != 2) return absl::InvalidArgumentError("--metrics_address must be HOST:PORT");
-    s->http_ = std::make_unique<httplib::Server>();
-    Metrics* m = &s->metrics_;
-    s->http_->Get("/metrics", [m](const httplib::Request&, httplib::Response& res) {
-      res.set_content(m->Render(), "text/plain; version=0.0.4");
-    });
-    const int port = std::stoi(hp[1]);
-    s->metrics_port_ = port == 0 ? s->http_->bind_to_any_port(hp[0]) : (s->http_->bind_to_port(hp[0], port) ? port : -1);
-    if (s->metrics_port_ <= 0) return absl::UnavailableError(absl::StrCat("cannot listen on ", options.metrics_address));
-    s->http_thread_ = std::thread([h = s->http_.get()] { h->listen_after_bind(); });
-    // stop() is a no-op until the listen loop runs, so wait for it: otherwise a shutdown
-    // right after start would leave the thread in accept() forever.
-    for (int i = 0; i < 2000 && !s->http_->is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  spdlog::info("serving {} on port {} (model {}, {} compute threads, max {} rows per batch)", weights_path, s->port_,
-               info.model_version, options.scheduler.compute_threads, options.scheduler.max_batch_rows);
+  s->serving_ = true;
+  spdlog::info("serving {} on port {} ({}; model {}, {} compute threads, max {} rows per batch)", weights_path,
+               s->port_, DescribeTransport(options.tls), info.model_version, options.scheduler.compute_threads,
+               options.scheduler.max_batch_rows);
   return s;
 }
 
 void InferenceServer::Shutdown(std::chrono::milliseconds grace) {
   std::call_once(shutdown_once_, [&] {
     spdlog::info("shutting down: draining for up to {} ms", grace.count());
-    server_->GetHealthCheckService()->SetServingStatus(false);
+    serving_ = false;
+    SetHealth(*server_, false);
     service_->SetServing(false);
     const auto deadline = scheduler_->clock().Now() + grace;
     const bool drained = scheduler_->Drain(deadline);
     if (!drained) spdlog::warn("drain deadline passed: remaining requests were cancelled");
+    acceptor_->Stop();
     server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
-    if (http_) {
-      http_->stop();
-      http_thread_.join();
-    }
+    http_.reset();
     spdlog::info("shut down");
   });
 }

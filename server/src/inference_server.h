@@ -1,5 +1,7 @@
 // Wires the pieces into one process: engine, scheduler, gRPC service (+ health and
-// reflection), and the Prometheus endpoint. Start() refuses to run on a bad weights file.
+// reflection) on a socket we accept on ourselves, and the HTTP endpoint (/metrics, /healthz).
+// Start() refuses to run on a bad weights file, a bad or taken address, or bad TLS files,
+// before anything reports SERVING.
 #pragma once
 
 #include <memory>
@@ -8,20 +10,20 @@
 
 #include "absl/status/statusor.h"
 #include "equidiff/engine.h"
+#include "connection_acceptor.h"
 #include "grpcpp/grpcpp.h"
+#include "http_endpoint.h"
 #include "metrics.h"
 #include "scheduler.h"
 #include "service.h"
-
-namespace httplib {
-class Server;
-}
+#include "tls_options.h"
 
 namespace equidiff::server {
 
 struct ServerOptions {
   std::string address = "0.0.0.0:50051";  // port 0 picks a free port
-  std::string metrics_address;             // host:port for /metrics; empty = no endpoint
+  std::string metrics_address;             // host:port for /metrics and /healthz; empty = no endpoint
+  TlsOptions tls;                          // gRPC port only; the HTTP endpoint stays plaintext for probes
   SchedulerOptions scheduler;
   Limits limits;
   int max_message_bytes = 4 << 20;
@@ -49,8 +51,9 @@ class InferenceServer {
   std::unique_ptr<Scheduler> scheduler_;
   std::unique_ptr<EquiDiffService> service_;
   std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<httplib::Server> http_;
-  std::thread http_thread_;
+  std::unique_ptr<ConnectionAcceptor> acceptor_;
+  std::atomic<bool> serving_{false};  // what /healthz reports (declared before http_, which reads it)
+  std::unique_ptr<HttpEndpoint> http_;
   int port_ = 0, metrics_port_ = 0;
   std::once_flag shutdown_once_;
 };

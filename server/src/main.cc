@@ -1,5 +1,6 @@
 // equidiff_server: serves EquiDiff trajectory predictions over gRPC.
 #include <signal.h>
+#include <sys/resource.h>
 
 #include <cstdio>
 #include <thread>
@@ -24,7 +25,42 @@ ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask f
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
 ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requests may finish");
-ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error");
+ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error, critical, off");
+ABSL_FLAG(std::string, ssl_cert, "", "PEM server certificate (chain): serve gRPC over TLS (with --ssl_key)");
+ABSL_FLAG(std::string, ssl_key, "", "PEM private key of --ssl_cert");
+ABSL_FLAG(std::string, ssl_client_ca, "",
+          "PEM CA bundle: mutual TLS, every client must present a certificate this CA signed");
+
+namespace {
+
+// spdlog's from_str() turns any unknown name into "off": a typo would silence the server.
+bool ParseLogLevel(const std::string& name, spdlog::level::level_enum* level) {
+  for (int l = spdlog::level::trace; l <= spdlog::level::off; ++l) {
+    const auto e = static_cast<spdlog::level::level_enum>(l);
+    const auto view = spdlog::level::to_string_view(e);
+    if (name == std::string(view.data(), view.size())) {
+      *level = e;
+      return true;
+    }
+  }
+  if (name == "warn" || name == "warning") *level = spdlog::level::warn;
+  else if (name == "error" || name == "err") *level = spdlog::level::err;
+  else return false;
+  return true;
+}
+
+// Every connection is a descriptor; many distributions start services with a soft limit of
+// 1024 and a much higher hard one. Take what we may (connections beyond it are closed at the
+// door, not fatal: see connection_acceptor.h).
+void RaiseDescriptorLimit() {
+  rlimit r{};
+  if (getrlimit(RLIMIT_NOFILE, &r) == 0 && r.rlim_cur < r.rlim_max) {
+    r.rlim_cur = r.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &r);
+  }
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("EquiDiff gRPC inference server. usage: equidiff_server [--weights W] [--address A] [flags]");
@@ -33,7 +69,14 @@ int main(int argc, char** argv) {
   usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "server/src/main.cc"); };
   absl::SetFlagsUsageConfig(usage);
   absl::ParseCommandLine(argc, argv);
-  spdlog::set_level(spdlog::level::from_str(absl::GetFlag(FLAGS_log_level)));
+  spdlog::level::level_enum level;
+  if (!ParseLogLevel(absl::GetFlag(FLAGS_log_level), &level)) {
+    std::fprintf(stderr, "--log_level '%s': expected trace, debug, info, warn, error, critical or off\n",
+                 absl::GetFlag(FLAGS_log_level).c_str());
+    return 2;
+  }
+  spdlog::set_level(level);
+  RaiseDescriptorLimit();
   // Block the shutdown signals in every thread; one thread waits for them.
   sigset_t signals;
   sigemptyset(&signals);
@@ -44,6 +87,7 @@ int main(int argc, char** argv) {
   equidiff::server::ServerOptions o;
   o.address = absl::GetFlag(FLAGS_address);
   o.metrics_address = absl::GetFlag(FLAGS_metrics_address);
+  o.tls = {absl::GetFlag(FLAGS_ssl_cert), absl::GetFlag(FLAGS_ssl_key), absl::GetFlag(FLAGS_ssl_client_ca)};
   o.scheduler.max_batch_rows = absl::GetFlag(FLAGS_max_batch_rows);
   o.scheduler.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
   o.scheduler.max_queue_size = absl::GetFlag(FLAGS_max_queue_size);

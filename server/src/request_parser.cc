@@ -13,6 +13,26 @@ absl::Status Invalid(const std::string& msg) { return absl::InvalidArgumentError
 
 constexpr double kTimestampTolerance = 1e-3;  // seconds
 
+// Physical plausibility. No road vehicle moves 90 m/s (324 km/h) between two 0.2 s points;
+// the real NGSIM data's fastest step is 30 m/s. A track that does is a tracker glitch, and
+// feeding it to the model corrupts the prediction of every target it is a neighbour of.
+constexpr double kMaxSpeed = 90.0;  // m/s
+// Beyond this distance from the origin (10 x the Earth's circumference) the statistics'
+// squares lose every digit; world frames (UTM and the like) stay far inside it.
+constexpr double kMaxCoordinate = 1e8;  // metres
+
+// Why `track` (an agent's used points; history index of track[0] is `first_index`) cannot be
+// a vehicle's, or empty if it can.
+std::string ImplausibleMotion(const std::vector<Point>& track, int first_index, double dt) {
+  for (size_t k = 1; k < track.size(); ++k) {
+    const double step = std::hypot(track[k].x - track[k - 1].x, track[k].y - track[k - 1].y);
+    if (step / dt > kMaxSpeed)
+      return absl::StrCat("history moves ", step, " m between points ", first_index + k - 1, " and ",
+                          first_index + k, " (", step / dt, " m/s; no vehicle exceeds ", kMaxSpeed, " m/s)");
+  }
+  return "";
+}
+
 }  // namespace
 
 absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, const ModelConfig& cfg,
@@ -33,6 +53,8 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
     for (int k = 0; k < a.history_size(); ++k)
       if (!std::isfinite(a.history(k).x()) || !std::isfinite(a.history(k).y()))
         return Invalid(absl::StrCat(f, ".history[", k, "] is not finite"));
+      else if (std::abs(a.history(k).x()) > kMaxCoordinate || std::abs(a.history(k).y()) > kMaxCoordinate)
+        return Invalid(absl::StrCat(f, ".history[", k, "] is more than ", kMaxCoordinate, " m from the origin"));
     if (a.timestamps_size() > 0) {
       if (a.timestamps_size() != a.history_size())
         return Invalid(absl::StrCat(f, ".timestamps has ", a.timestamps_size(), " entries but history has ", a.history_size()));
@@ -69,13 +91,26 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
   out.snapshot_every = req.snapshot_every() == 0 ? 20 : req.snapshot_every();
   out.return_samples = req.return_samples();
 
+  // Every agent's last (up to) 15 points, as candidate neighbours; and whether they are physically possible.
+  std::vector<std::vector<Point>> tracks(n);
+  std::vector<std::string> implausible(n);
+  for (int i = 0; i < n; ++i) {
+    const auto& h = req.agents(i).history();
+    const int first = std::max(0, h.size() - cfg.history_len);
+    for (int k = first; k < h.size(); ++k) tracks[i].push_back({h[k].x(), h[k].y()});
+    implausible[i] = ImplausibleMotion(tracks[i], first, cfg.dt);
+    if (!implausible[i].empty()) out.ignored_agents.push_back({req.agents(i).id(), implausible[i]});
+  }
+
   std::vector<int> targets;
   if (req.target_ids_size() == 0) {
     for (int i = 0; i < n; ++i)
-      if (req.agents(i).history_size() >= cfg.history_len) targets.push_back(i);
+      if (req.agents(i).history_size() >= cfg.history_len && implausible[i].empty()) targets.push_back(i);
     if (targets.empty())
       return Invalid(absl::StrCat("target_ids: empty, and no agent has the ", cfg.history_len,
-                                  "-point history a target needs"));
+                                  "-point history a target needs",
+                                  out.ignored_agents.empty() ? "" : absl::StrCat(" and plausible motion ('", out.ignored_agents[0].id,
+                                                                                 "' ", out.ignored_agents[0].reason, ")")));
   } else {
     std::map<std::string, int> seen;
     for (int t = 0; t < req.target_ids_size(); ++t) {
@@ -87,16 +122,12 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
       if (hs < cfg.history_len)
         return Invalid(absl::StrCat("agents[", it->second, "].history: target '", id, "' has ", hs,
                                     " points, a target needs ", cfg.history_len, " (2.8 s at 5 Hz)"));
+      if (!implausible[it->second].empty())
+        return Invalid(absl::StrCat("agents[", it->second, "]: target '", id, "' ", implausible[it->second]));
       targets.push_back(it->second);
     }
   }
 
-  // Every agent's last (up to) 15 points, as candidate neighbours.
-  std::vector<std::vector<Point>> tracks(n);
-  for (int i = 0; i < n; ++i) {
-    const auto& h = req.agents(i).history();
-    for (int k = std::max(0, h.size() - cfg.history_len); k < h.size(); ++k) tracks[i].push_back({h[k].x(), h[k].y()});
-  }
   for (int ti : targets) {
     PreparedTarget t;
     t.id = req.agents(ti).id();
@@ -105,7 +136,7 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
     std::vector<std::vector<Point>> candidates;
     std::vector<int> agent_of;
     for (int j = 0; j < n; ++j)
-      if (j != ti && tracks[j].size() >= 2) {
+      if (j != ti && tracks[j].size() >= 2 && implausible[j].empty()) {
         candidates.push_back(tracks[j]);
         agent_of.push_back(j);
       }

@@ -1,5 +1,8 @@
 #include "response_builder.h"
 
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
 #include "equidiff/stats.h"
 
 namespace equidiff::server {
@@ -13,15 +16,42 @@ void SetTrajectory(const std::vector<Point>& pts, v1::Trajectory* t) {
   }
 }
 
+absl::Status NotFinite(const std::string& target, int step, const char* what) {
+  return absl::InternalError(absl::StrCat("the prediction for target '", target, "' is not finite (", what, " at step ",
+                                          step + 1, "); nothing is returned"));
+}
+
+absl::Status CheckFinite(const std::string& target, const std::vector<std::vector<Point>>& samples,
+                         const std::vector<StepStats>& stats) {
+  for (const auto& sample : samples)
+    for (size_t t = 0; t < sample.size(); ++t)
+      if (!std::isfinite(sample[t].x) || !std::isfinite(sample[t].y))
+        return NotFinite(target, static_cast<int>(t), "a sample");
+  for (size_t t = 0; t < stats.size(); ++t) {
+    const StepStats& s = stats[t];
+    for (double v : {s.mean.x, s.mean.y, s.cov_xx, s.cov_xy, s.cov_yy, s.semi_major, s.semi_minor, s.angle,
+                     s.along_std, s.cross_std, s.p50, s.p90, s.p99})
+      if (!std::isfinite(v)) return NotFinite(target, static_cast<int>(t), "a statistic");
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
-void BuildResponse(const Work& w, double dt, const std::string& model_version, v1::PredictResponse* out) {
+absl::Status BuildResponse(const Work& w, double dt, const std::string& model_version, v1::PredictResponse* out) {
+  for (const IgnoredAgent& a : w.request.ignored_agents) {
+    auto* ia = out->add_ignored_agents();
+    ia->set_id(a.id);
+    ia->set_reason(a.reason);
+  }
   for (size_t i = 0; i < w.request.targets.size(); ++i) {
     const PreparedTarget& target = w.request.targets[i];
     auto* tp = out->add_targets();
     tp->set_id(target.id);
     tp->set_num_neighbours(static_cast<int>(target.ref.neighbours.size()));
-    for (const StepStats& s : ComputeStepStats(w.samples[i], target.heading, dt)) {
+    const std::vector<StepStats> stats = ComputeStepStats(w.samples[i], target.heading, dt);
+    if (auto s = CheckFinite(target.id, w.samples[i], stats); !s.ok()) return s;
+    for (const StepStats& s : stats) {
       auto* st = tp->add_steps();
       st->set_t(s.t);
       st->mutable_mean()->set_x(s.mean.x);
@@ -47,6 +77,7 @@ void BuildResponse(const Work& w, double dt, const std::string& model_version, v
   t->set_diffusion_ms(w.diffusion_ms);
   t->set_total_ms(w.total_ms);
   out->set_model_version(model_version);
+  return absl::OkStatus();
 }
 
 void BuildSnapshot(const Work& w, int iteration, int next_k, const Work::States& states, v1::Snapshot* out) {

@@ -6,6 +6,7 @@
 #include "nlohmann/json.hpp"
 #include "response_builder.h"
 #include "spdlog/spdlog.h"
+#include "wire_codec.h"
 
 namespace equidiff::server {
 
@@ -27,12 +28,13 @@ class PredictReactor final : public grpc::ServerUnaryReactor {
 };
 
 // Serialises writes: gRPC allows one outstanding write per stream.
-class StreamReactor final : public grpc::ServerWriteReactor<v1::PredictStreamResponse> {
+class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
-  void Push(v1::PredictStreamResponse msg) {
+  void Push(const v1::PredictStreamResponse& msg) {
+    grpc::ByteBuffer bytes = EncodeReply(msg);
     std::lock_guard<std::mutex> l(mu_);
     if (broken_) return;
-    pending_.push_back(std::move(msg));
+    pending_.push_back(std::move(bytes));
     if (!writing_) Next();
   }
   void Close(const grpc::Status& s) {
@@ -70,8 +72,8 @@ class StreamReactor final : public grpc::ServerWriteReactor<v1::PredictStreamRes
     }
   }
   std::mutex mu_;
-  std::deque<v1::PredictStreamResponse> pending_;
-  v1::PredictStreamResponse current_;
+  std::deque<grpc::ByteBuffer> pending_;
+  grpc::ByteBuffer current_;
   bool writing_ = false, closing_ = false, finished_ = false, broken_ = false;
   grpc::Status finish_;
 };
@@ -82,8 +84,10 @@ EquiDiffService::EquiDiffService(const Engine& engine, Scheduler* scheduler, Met
     : engine_(engine), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)) {}
 
 absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackServerContext* ctx,
-                                                                const v1::PredictRequest& request) {
+                                                                const grpc::ByteBuffer& bytes) {
   if (!serving_) return absl::UnavailableError("server is not serving (starting or shutting down)");
+  v1::PredictRequest request;
+  if (auto s = DecodeRequest(bytes, &request); !s.ok()) return s;
   auto prepared = ParseRequest(request, engine_.config(), info_.limits);
   if (!prepared.ok()) return prepared.status();
   auto work = std::make_shared<Work>();
@@ -95,8 +99,8 @@ absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackSe
   return work;
 }
 
-grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* ctx, const v1::PredictRequest* request,
-                                                   v1::PredictResponse* response) {
+grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                                   grpc::ByteBuffer* response) {
   auto* reactor = new PredictReactor();
   auto work = MakeWork(ctx, *request);
   if (!work.ok()) {
@@ -107,8 +111,13 @@ grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* 
   }
   reactor->work = *work;
   const double dt = engine_.config().dt;
-  (*work)->on_done = [this, reactor, response, dt](const absl::Status& status, Work& w) {
-    if (status.ok()) BuildResponse(w, dt, info_.model_version, response);
+  (*work)->on_done = [this, reactor, response, dt](const absl::Status& done, Work& w) {
+    absl::Status status = done;
+    if (status.ok()) {
+      v1::PredictResponse reply;
+      status = BuildResponse(w, dt, info_.model_version, &reply);  // INTERNAL if any number is not finite
+      if (status.ok()) *response = EncodeReply(reply);
+    }
     metrics_->RequestFinished(CodeName(status), "Predict");
     spdlog::debug("Predict {} targets x {} samples: {} (queue {:.1f} ms, diffusion {:.1f} ms)", w.request.targets.size(),
                   w.request.samples, CodeName(status), w.queue_ms, w.diffusion_ms);
@@ -122,8 +131,8 @@ grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* 
   return reactor;
 }
 
-grpc::ServerWriteReactor<v1::PredictStreamResponse>* EquiDiffService::PredictStream(grpc::CallbackServerContext* ctx,
-                                                                                    const v1::PredictRequest* request) {
+grpc::ServerWriteReactor<grpc::ByteBuffer>* EquiDiffService::PredictStream(grpc::CallbackServerContext* ctx,
+                                                                           const grpc::ByteBuffer* request) {
   auto* reactor = new StreamReactor();
   auto work = MakeWork(ctx, *request);
   if (!work.ok()) {
@@ -136,13 +145,14 @@ grpc::ServerWriteReactor<v1::PredictStreamResponse>* EquiDiffService::PredictStr
   (*work)->on_snapshot = [reactor](const Work& w, int iteration, int next_k, const Work::States& states) {
     v1::PredictStreamResponse msg;
     BuildSnapshot(w, iteration, next_k, states, msg.mutable_snapshot());
-    reactor->Push(std::move(msg));
+    reactor->Push(msg);
   };
-  (*work)->on_done = [this, reactor, dt](const absl::Status& status, Work& w) {
+  (*work)->on_done = [this, reactor, dt](const absl::Status& done, Work& w) {
+    absl::Status status = done;
     if (status.ok()) {
       v1::PredictStreamResponse msg;
-      BuildResponse(w, dt, info_.model_version, msg.mutable_result());
-      reactor->Push(std::move(msg));
+      status = BuildResponse(w, dt, info_.model_version, msg.mutable_result());
+      if (status.ok()) reactor->Push(msg);
     }
     metrics_->RequestFinished(CodeName(status), "PredictStream");
     reactor->Close(ToGrpc(status));
@@ -155,9 +165,17 @@ grpc::ServerWriteReactor<v1::PredictStreamResponse>* EquiDiffService::PredictStr
   return reactor;
 }
 
-grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerContext* ctx, const v1::GetModelInfoRequest*,
-                                                        v1::ModelInfo* response) {
+grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                                        grpc::ByteBuffer* reply) {
   auto* reactor = ctx->DefaultReactor();
+  v1::GetModelInfoRequest decoded;
+  if (auto s = DecodeRequest(*request, &decoded); !s.ok()) {
+    metrics_->RequestFinished(CodeName(s), "GetModelInfo");
+    reactor->Finish(ToGrpc(s));
+    return reactor;
+  }
+  v1::ModelInfo info;
+  v1::ModelInfo* response = &info;
   const auto& meta = engine_.metadata();
   auto get = [&](const char* key) {
     auto it = meta.find(key);
@@ -173,6 +191,7 @@ grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerCont
   response->set_evaluation_summary(get("evaluation_summary"));
   response->set_max_samples(info_.limits.max_samples);
   response->set_max_agents(info_.limits.max_agents);
+  *reply = EncodeReply(info);
   metrics_->RequestFinished("OK", "GetModelInfo");
   reactor->Finish(grpc::Status::OK);
   return reactor;

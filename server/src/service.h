@@ -20,22 +20,27 @@ struct ServiceInfo {
   Limits limits;
 };
 
-class EquiDiffService final : public v1::EquiDiff::CallbackService {
+// Every method takes raw bytes and decodes them itself (wire_codec.h), so that a body that
+// does not decode is INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
+using RawEquiDiffService = v1::EquiDiff::WithRawCallbackMethod_Predict<
+    v1::EquiDiff::WithRawCallbackMethod_PredictStream<v1::EquiDiff::WithRawCallbackMethod_GetModelInfo<v1::EquiDiff::Service>>>;
+
+class EquiDiffService final : public RawEquiDiffService {
  public:
   EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
   // While false every call gets UNAVAILABLE (not ready / draining).
   void SetServing(bool serving) { serving_ = serving; }
 
-  grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const v1::PredictRequest* request,
-                                    v1::PredictResponse* response) override;
-  grpc::ServerWriteReactor<v1::PredictStreamResponse>* PredictStream(grpc::CallbackServerContext* ctx,
-                                                                     const v1::PredictRequest* request) override;
-  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* ctx, const v1::GetModelInfoRequest* request,
-                                         v1::ModelInfo* response) override;
+  grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                    grpc::ByteBuffer* response) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* PredictStream(grpc::CallbackServerContext* ctx,
+                                                            const grpc::ByteBuffer* request) override;
+  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                         grpc::ByteBuffer* response) override;
 
  private:
   // Validation and deadline shared by both prediction methods.
-  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const v1::PredictRequest& request);
+  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request);
 
   const Engine& engine_;
   Scheduler* scheduler_;

@@ -1,0 +1,175 @@
+// equidiff_server as a process: start-up errors are a message and an exit code (never an
+// abort), a mistyped --log_level is refused, and running out of file descriptors costs some
+// connections but never stops the server accepting new ones.
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+// The server binary, run with `args` (and RLIMIT_NOFILE = `max_files` if > 0), its output
+// (stdout and stderr together) in a file read back with Output().
+class ServerProcess {
+ public:
+  explicit ServerProcess(std::vector<std::string> args, int max_files = 0) {
+    char name[] = "/tmp/equidiff-server-XXXXXX";
+    out_fd_ = mkstemp(name);
+    unlink(name);
+    pid_ = fork();
+    if (pid_ == 0) {
+      if (max_files > 0) {
+        rlimit r{static_cast<rlim_t>(max_files), static_cast<rlim_t>(max_files)};
+        setrlimit(RLIMIT_NOFILE, &r);
+      }
+      dup2(out_fd_, 1);
+      dup2(out_fd_, 2);
+      std::vector<char*> argv{const_cast<char*>(EQUIDIFF_SERVER_BIN)};
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+  }
+  ~ServerProcess() {
+    if (pid_ > 0 && !exited_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+    close(out_fd_);
+  }
+  std::string Output() const {
+    std::string text;
+    char buf[4096];
+    for (off_t off = 0;;) {
+      const ssize_t n = pread(out_fd_, buf, sizeof(buf), off);
+      if (n <= 0) break;
+      text.append(buf, n);
+      off += n;
+    }
+    return text;
+  }
+  // The exit status if it exits within `limit`; -1 if still running. A signal is 128 + signo.
+  int WaitExit(std::chrono::milliseconds limit) {
+    const auto end = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < end) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        exited_ = true;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return -1;
+  }
+  // The gRPC port from the "listening on port N" line, or 0 if it does not appear in time.
+  int WaitForPort(std::chrono::milliseconds limit) {
+    const auto end = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < end) {
+      const std::string out = Output();
+      const size_t at = out.find("listening on port ");
+      if (at != std::string::npos && out.find('\n', at) != std::string::npos)
+        return std::stoi(out.substr(at + 18));
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return 0;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int out_fd_ = -1;
+  bool exited_ = false;
+};
+
+const std::string kWeights = "--weights=" EQUIDIFF_FIXTURE_WEIGHTS;
+
+TEST(ServerProcessTest, BadMetricsAddressExitsWithAMessageNotAnAbort) {
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address=127.0.0.1:abc"});
+  EXPECT_EQ(p.WaitExit(std::chrono::seconds(30)), 1) << p.Output();
+  EXPECT_THAT(p.Output(), HasSubstr("--metrics_address '127.0.0.1:abc': port 'abc' is not a number"));
+  EXPECT_THAT(p.Output(), Not(HasSubstr("terminate called")));
+  EXPECT_THAT(p.Output(), Not(HasSubstr("listening on port")));
+}
+
+TEST(ServerProcessTest, MetricsPortHeldElsewhereExitsWithAMessageNotAnAbort) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)), 0);
+  ASSERT_EQ(listen(fd, 4), 0);
+  socklen_t len = sizeof(a);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const std::string taken = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address=" + taken});
+  EXPECT_EQ(p.WaitExit(std::chrono::seconds(30)), 1) << p.Output();
+  EXPECT_THAT(p.Output(), HasSubstr("--metrics_address " + taken + ": cannot listen: Address already in use"));
+  EXPECT_THAT(p.Output(), Not(HasSubstr("terminate called")));
+  close(fd);
+}
+
+TEST(ServerProcessTest, MistypedLogLevelIsRefused) {
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address=", "--log_level=verbose"});
+  EXPECT_EQ(p.WaitExit(std::chrono::seconds(30)), 2) << p.Output();
+  EXPECT_THAT(p.Output(), HasSubstr("--log_level 'verbose': expected trace, debug, info, warn, error"));
+}
+
+bool HealthServing(int port) {
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  grpc::health::v1::HealthCheckResponse h;
+  return health->Check(&ctx, {}, &h).ok() && h.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+}
+
+// gRPC 1.51's own listener gives up for good after one accept4() EMFILE; the server's
+// acceptor must shed the excess connections and go on accepting once they are gone.
+TEST(ServerProcessTest, RunningOutOfDescriptorsDoesNotStopAccepting) {
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address="}, /*max_files=*/128);
+  const int port = p.WaitForPort(std::chrono::seconds(30));
+  ASSERT_GT(port, 0) << p.Output();
+  ASSERT_TRUE(HealthServing(port));
+  std::vector<int> flood;
+  for (int i = 0; i < 200; ++i) {
+    const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)), 0);
+    flood.push_back(fd);
+  }
+  // The server has hit its limit when it starts closing connections at the door.
+  for (int i = 0; i < 250 && p.Output().find("out of file descriptors") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_THAT(p.Output(), HasSubstr("out of file descriptors"));
+  for (int fd : flood) close(fd);
+  // Once the flood is gone, a new connection is accepted and served.
+  bool served = false;
+  for (int i = 0; i < 20 && !served; ++i) {
+    served = HealthServing(port);
+    if (!served) std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  }
+  EXPECT_TRUE(served) << p.Output();
+  EXPECT_EQ(p.WaitExit(std::chrono::milliseconds(0)), -1) << "the server exited: " << p.Output();
+}
+
+}  // namespace
