@@ -132,6 +132,21 @@ if(DEBIAN_PYTHON)
   endif()
 endif()
 
+# The Python client library and the load test's HTML page against the real server with the
+# shipped weights (client/python/tests).
+if(DEBIAN_PYTHON AND EQUIDIFF_PYTHON_CLIENT_DIR)
+  execute_process(COMMAND ${DEBIAN_PYTHON} -c "import grpc, numpy, pytest" RESULT_VARIABLE py_client_missing
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(py_client_missing EQUAL 0)
+    add_test(NAME python_client_library
+      COMMAND ${DEBIAN_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/client/python/tests)
+    set_tests_properties(python_client_library PROPERTIES ENVIRONMENT
+      "PYTHONPATH=${EQUIDIFF_PYTHON_CLIENT_DIR};EQUIDIFF_SERVER=$<TARGET_FILE:equidiff_server>;EQUIDIFF_CLIENT=$<TARGET_FILE:equidiff_client>;EQUIDIFF_WEIGHTS=${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors;EQUIDIFF_SCENES=${CMAKE_SOURCE_DIR}/examples/scenes")
+  else()
+    message(STATUS "python3-grpcio, python3-numpy or python3-pytest missing: Python client library test skipped")
+  endif()
+endif()
+
 # Every command-line tool's --help lists its own flags with their meaning.
 function(equidiff_help_test target flags)
   add_test(NAME ${target}_help

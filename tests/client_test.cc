@@ -1,11 +1,18 @@
 // The client pieces against the real server on loopback: scene JSON parsing (and its bad
-// inputs), the SVG writer, and a short load run with zero errors and consistent counts.
+// inputs), the SVG writer, a short load run with zero errors and consistent counts, the JSON
+// report's derived numbers, the HTML page's escaping, address lists (round robin over every
+// server) and the --sampler check. client/python/tests compares the HTML page with the JSON.
 #include "support/test_scenes.h"  // Eigen first (see server_test.cc)
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "channel.h"
+#include "html_report.h"
 #include "inference_server.h"
 #include "load_test.h"
+#include "sampler_flag.h"
 #include "scene_json.h"
 #include "svg_plot.h"
 
@@ -13,6 +20,7 @@ namespace equidiff::client {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 TEST(SceneJsonTest, ParsesAgentsTargetsAndTruth) {
   auto s = ParseSceneJson(R"({"agents": [{"id": "a", "history": [[0, 0], [0, 2]]}, {"id": 7, "history": [[1, 1]]}],
@@ -125,6 +133,149 @@ TEST_F(ClientServerTest, PredictionPlotHasEveryLayer) {
   EXPECT_EQ(ellipses, 5u);  // at 1 .. 5 s
   EXPECT_THAT(svg, HasSubstr("stroke-dasharray"));  // ground truth
   EXPECT_EQ(RenderSvg(file, "unknown", {panel}), "");
+}
+
+
+TEST(ChannelTest, AddressListsBecomeOneRoundRobinTarget) {
+  EXPECT_EQ(*TargetForAddresses("localhost:50051"), "localhost:50051");
+  EXPECT_EQ(*TargetForAddresses("127.0.0.1:1,10.0.0.2:2"), "ipv4:127.0.0.1:1,10.0.0.2:2");
+  EXPECT_EQ(*TargetForAddresses("[::1]:1,[::1]:2"), "ipv6:[::1]:1,[::1]:2");
+  struct Case {
+    const char* addresses;
+    const char* want;
+  } bad[] = {
+      {"", "empty entry"},
+      {"127.0.0.1:1,", "empty entry"},
+      {"localhost:1,127.0.0.1:2", "entry 'localhost:1'"},
+      {"127.0.0.1:1,[::1]:2", "entry '[::1]:2'"},
+      {"127.0.0.1,127.0.0.1:2", "entry '127.0.0.1'"},
+  };
+  for (const auto& c : bad) {
+    auto t = TargetForAddresses(c.addresses);
+    ASSERT_FALSE(t.ok()) << c.addresses;
+    EXPECT_EQ(t.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(t.status().message()), HasSubstr(c.want)) << c.addresses;
+    EXPECT_FALSE(MakeChannel(c.addresses).ok()) << c.addresses;
+  }
+}
+
+TEST(SamplerFlagTest, OnlyTheImplementedSamplersAreAccepted) {
+  EXPECT_EQ(*ParseSampler("ddpm"), v1::SAMPLER_DDPM);
+  EXPECT_EQ(*ParseSampler("ddim"), v1::SAMPLER_DDIM);
+  for (const char* name : {"", "dim", "DDIM", "ddim ", "euler"}) {
+    auto s = ParseSampler(name);
+    ASSERT_FALSE(s.ok()) << name;
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(s.status().message()), HasSubstr("--sampler must be ddpm or ddim"));
+  }
+}
+
+// Finished Predict calls with status OK, from the server's own metrics.
+int64_t OkPredicts(server::InferenceServer& s) {
+  int64_t n = 0;
+  for (absl::string_view line : absl::StrSplit(s.metrics().Render(), '\n'))
+    if (absl::StartsWith(line, "equidiff_requests_total{") && absl::StrContains(line, "\"Predict\"") &&
+        absl::StrContains(line, "\"OK\""))
+      n += std::stoll(std::string(line.substr(line.rfind(' ') + 1)));
+  return n;
+}
+
+v1::PredictRequest SmallDdimRequest(int seed) {
+  std::mt19937 gen(seed);
+  auto r = SceneFromSample(testing::RandomScene(gen, 2), std::vector<Point>(25), "t").request;
+  r.set_samples_per_target(2);
+  r.set_sampler(v1::SAMPLER_DDIM);
+  r.set_ddim_steps(2);
+  return r;
+}
+
+// The channel every subcommand uses spreads calls over all listed servers (a pick-first channel
+// would send every call to the first).
+TEST_F(ClientServerTest, AddressListSpreadsCallsOverEveryServer) {
+  server::ServerOptions o;
+  o.address = "127.0.0.1:0";
+  auto second = server::InferenceServer::Start(testing::FixtureDir() + "/parity_weights.safetensors", o);
+  ASSERT_TRUE(second.ok()) << second.status();
+  auto channel = MakeChannel(absl::StrFormat("127.0.0.1:%d,127.0.0.1:%d", server_->port(), (*second)->port()));
+  ASSERT_TRUE(channel.ok()) << channel.status();
+  ASSERT_TRUE((*channel)->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(10)));
+  auto stub = v1::EquiDiff::NewStub(*channel);
+  const v1::PredictRequest req = SmallDdimRequest(5);
+  int calls = 0;
+  // Round robin only uses connected servers: call until both have answered (or give up).
+  while (calls < 60 && (OkPredicts(*server_) == 0 || OkPredicts(**second) == 0)) {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    ASSERT_TRUE(stub->Predict(&ctx, req, &resp).ok());
+    ++calls;
+  }
+  EXPECT_GT(OkPredicts(*server_), 0) << calls << " calls";
+  EXPECT_GT(OkPredicts(**second), 0) << calls << " calls";
+  EXPECT_EQ(OkPredicts(*server_) + OkPredicts(**second), calls);
+  (*second)->Shutdown(std::chrono::milliseconds(100));
+}
+
+// The JSON report's derived numbers agree with its raw counts, and the settings are the run's.
+TEST_F(ClientServerTest, LoadReportJsonIsConsistentWithItsCounts) {
+  LoadOptions o;
+  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
+  o.address = "127.0.0.1:" + std::to_string(server_->port());
+  for (int i = 0; i < 3; ++i) o.requests.push_back(SmallDdimRequest(10 + i));
+  o.concurrency = 3;
+  o.duration_s = 0.8;
+  o.warmup_s = 0.1;
+  o.progress = false;
+  const auto j = RunLoad(o).ToJson();
+  ASSERT_GT(j["ok"].get<int64_t>(), 5);
+  int64_t hist = 0, timeline = 0;
+  for (const auto& c : j["latency_histogram"]["counts"]) hist += c.get<int64_t>();
+  EXPECT_EQ(hist, j["ok"].get<int64_t>());
+  EXPECT_EQ(j["latency_histogram"]["edges_ms"].size(), j["latency_histogram"]["counts"].size() + 1);
+  EXPECT_DOUBLE_EQ(j["latency_histogram"]["edges_ms"].front().get<double>(), j["latency_ms"]["min"].get<double>());
+  EXPECT_DOUBLE_EQ(j["latency_histogram"]["edges_ms"].back().get<double>(), j["latency_ms"]["max"].get<double>());
+  for (const auto& [code, row] : j["timeline"]["by_status_code"].items()) {
+    EXPECT_EQ(row.size(), j["timeline"]["buckets"].get<size_t>());
+    for (const auto& n : row) timeline += n.get<int64_t>();
+  }
+  EXPECT_EQ(timeline, j["completed"].get<int64_t>());
+  const double bucket_s = j["timeline"]["bucket_s"].get<double>();
+  EXPECT_GE(bucket_s * j["timeline"]["buckets"].get<int>(), 0.8 - 1e-9);
+  const auto& st = j["settings"];
+  EXPECT_EQ(st["address"], o.address);
+  EXPECT_EQ(st["mode"], "closed loop");
+  EXPECT_EQ(st["concurrency"], 3);
+  EXPECT_EQ(st["scenes"], 3);
+  EXPECT_EQ(st["samples_per_target"], 2);
+  EXPECT_EQ(st["sampler"], "ddim");
+  EXPECT_EQ(st["ddim_steps"], 2);
+  EXPECT_LE(j["latency_ms"]["p50"].get<double>(), j["latency_ms"]["p90"].get<double>());
+  EXPECT_LE(j["latency_ms"]["p99"].get<double>(), j["latency_ms"]["max"].get<double>());
+}
+
+TEST(HtmlReportTest, EscapesTextAndFetchesNothing) {
+  LoadReport r;
+  r.settings.address = "127.0.0.1:1,<b>&'\"";
+  r.settings.mode = "closed loop";
+  r.settings.concurrency = 2;
+  r.settings.sampler = "ddpm";
+  r.window_s = 2;
+  r.sent = r.completed = 3;
+  r.ok = 2;
+  r.by_status = {{"0", 2}, {"4", 1}};
+  r.latency_ms = {10, 20};
+  r.completions = {{0.5, 0}, {1.5, 0}, {2.5, 4}};
+  const std::string page = RenderLoadHtml(nlohmann::json::array({r.ToJson()}));
+  EXPECT_THAT(page, HasSubstr("127.0.0.1:1,&lt;b&gt;&amp;&#39;&quot;"));
+  EXPECT_THAT(page, Not(HasSubstr("<b>")));
+  EXPECT_THAT(page, HasSubstr("DEADLINE_EXCEEDED"));
+  for (const char* external : {"src=", "href=", "url(", "@import", "<script", "<link"})
+    EXPECT_THAT(page, Not(HasSubstr(external))) << external;
+  EXPECT_THAT(page, HasSubstr("data-json=\"/latency_ms/p99\""));
+  // Three buckets with calls (two OK, one past the window's end with DEADLINE_EXCEEDED).
+  size_t ticks = 0;
+  for (size_t p = page.find("class=\"tick\""); p != std::string::npos; p = page.find("class=\"tick\"", p + 1)) ++ticks;
+  EXPECT_EQ(ticks, 3u);
+  EXPECT_THAT(RenderLoadHtml(nlohmann::json::array()), HasSubstr("No runs"));
 }
 
 }  // namespace

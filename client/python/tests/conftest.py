@@ -1,0 +1,61 @@
+"""Fixtures for the Python client tests: the real C++ server on a free loopback port with the
+shipped weights. ctest sets the paths (see tests/CMakeLists.txt):
+  EQUIDIFF_SERVER   the equidiff_server binary     EQUIDIFF_WEIGHTS  the weights file
+  EQUIDIFF_CLIENT   the equidiff_client binary     EQUIDIFF_SCENES   the example scenes folder
+and PYTHONPATH holds the built package (<build>/client/python)."""
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+
+def _env(name):
+    value = os.environ.get(name)
+    if not value:
+        pytest.fail(f"{name} is not set (run these tests through ctest, or set it by hand)")
+    return value
+
+
+def start_server(extra_args=()):
+    proc = subprocess.Popen([_env("EQUIDIFF_SERVER"), "--weights", _env("EQUIDIFF_WEIGHTS"), "--address", "127.0.0.1:0",
+                             "--metrics_address", "", "--log_level", "warn", *extra_args],
+                            stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    if not line.startswith("listening on port"):
+        proc.kill()
+        pytest.fail(f"server did not start: {line!r}")
+    return proc, "127.0.0.1:" + line.split()[-1]
+
+
+def stop_server(proc):
+    proc.terminate()
+    assert proc.wait(timeout=30) == 0, "server did not exit 0 on SIGTERM"
+
+
+@pytest.fixture(scope="session")
+def server_address():
+    proc, address = start_server()
+    yield address
+    stop_server(proc)
+
+
+@pytest.fixture(scope="session")
+def client_binary():
+    return _env("EQUIDIFF_CLIENT")
+
+
+@pytest.fixture(scope="session")
+def scene_paths():
+    folder = _env("EQUIDIFF_SCENES")
+    return [os.path.join(folder, f"us101-test-{i}.json") for i in range(3)]
+
+
+def load_scene(path):
+    """A scene file as the library's inputs: agents {id: (T, 2) array}, target ids, truth {id: (25, 2)}."""
+    with open(path) as f:
+        scene = json.load(f)
+    agents = {a["id"]: np.array(a["history"], dtype=np.float64) for a in scene["agents"]}
+    truth = {k: np.array(v, dtype=np.float64) for k, v in scene.get("truth", {}).items()}
+    return agents, scene.get("target_ids", []), truth
