@@ -18,12 +18,12 @@
 #include "equidiff/eval/metrics.h"
 #include "equidiff/eval/scene_errors.h"
 
-ABSL_FLAG(std::string, weights, "", "weights file");
+ABSL_FLAG(std::string, weights, "", "weights file (safetensors)");
 ABSL_FLAG(std::string, data, "", "dataset file (build_dataset output)");
 ABSL_FLAG(int, max_scenes, 1000, "evaluate this many scenes, evenly spread over the file (0 = all)");
 ABSL_FLAG(int, samples, 20, "samples per scene");
 ABSL_FLAG(std::string, sampler, "ddpm", "ddpm or ddim");
-ABSL_FLAG(int, ddim_steps, 20, "DDIM steps");
+ABSL_FLAG(int, ddim_steps, 20, "with --sampler ddim: sampler steps, 2 .. 200");
 ABSL_FLAG(uint64_t, seed, 1, "scene i uses noise streams (seed + i, sample)");
 ABSL_FLAG(bool, rotate, false, "rotate every scene and its noise by a random angle about the target");
 ABSL_FLAG(int, threads, 2, "engine threads");
