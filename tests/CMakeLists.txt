@@ -158,3 +158,9 @@ equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out")
 equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name")
 equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride")
+
+# The docs are complete on their own: links and anchors in README.md and docs/, and the docs/
+# pages code comments cite, resolve; nothing cites design notes outside the repository.
+if(DEBIAN_PYTHON)
+  add_test(NAME docs_links_test COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${CMAKE_SOURCE_DIR})
+endif()
