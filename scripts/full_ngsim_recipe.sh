@@ -2,9 +2,10 @@
 # Full NGSIM from the official export, end to end (docs/training-at-scale.md):
 #   1. split the data.transportation.gov CSV export (25 columns, every site) into its six US-101 and
 #      I-80 periods (training/tools/split_ngsim_periods.py);
-#   2. build_dataset on the six period files: the vehicle-id split 70 / 10 / 20 % per period;
+#   2. build_dataset on each period file: the vehicle-id split 70 / 10 / 20 % per period;
 #   3. train (training/configs/full_ngsim_c128.json; torchrun with --nproc N > 1);
-#   4. evaluate the validation-selected weights on the test split, next to the paper's table;
+#   4. evaluate the validation-selected weights on each period's test split, pooled, next to the
+#      paper's table;
 #   5. finalize the weights (evaluation summary in the metadata, JSON card);
 #   6. serve them (full run: the server in the foreground; --smoke: start it on a loopback port,
 #      health check, one prediction, SIGTERM, exit status 0).
@@ -46,19 +47,22 @@ if [ ! -f "$out/periods/periods.json" ]; then
   rm -rf "$out/periods"; mv "$out/periods.tmp" "$out/periods"
 fi
 
-stage "2. datasets (vehicle-id split 70 / 10 / 20 % per period)"
-if [ ! -f "$out/datasets/ngsim-manifest.json" ]; then
-  "$build/data/build_dataset" --out "$out/datasets" --name ngsim "$out"/periods/*.csv
-fi
-
+stage "2. datasets, one build per period (vehicle-id split 70 / 10 / 20 % per period)"
+# One build_dataset per period: it holds a file's samples in memory until it writes them, so the
+# peak is one period's, not all six; the trainer pools the six train files into one set.
+for f in "$out"/periods/*.csv; do
+  name=$(basename "$f" .csv)
+  [ -f "$out/datasets/$name-manifest.json" ] || "$build/data/build_dataset" --out "$out/datasets" --name "$name" "$f"
+done
 stage "3. training ($nproc process(es), device $device)"
 config="$out/train_config.json"
 $py - "$repo/training/configs/full_ngsim_c128.json" "$out/datasets" "$smoke" "$config" <<'EOF'
 import json, os, sys
 template, data, smoke, path = sys.argv[1], sys.argv[2], sys.argv[3] == "1", sys.argv[4]
 conf = json.load(open(template))
-conf["train"] = [os.path.abspath(os.path.join(data, "ngsim-train.safetensors"))]
-conf["val"] = os.path.abspath(os.path.join(data, "ngsim-val.safetensors"))
+split = lambda part: sorted(os.path.abspath(os.path.join(data, f)) for f in os.listdir(data) if f.endswith(f"-{part}.safetensors"))
+conf["train"] = [split("train")]   # one set pooled from every period's file: batches mix periods
+conf["val"] = split("val")         # scored per period; the selection score is their mean
 if smoke:   # the same code path with a tiny model and a few steps
     conf["model"].update(hidden_dim=16, channels=16, blocks=1, heads=2, gat_heads=2)
     conf.update(batch=16, steps=6, threads=1, loader_workers=1, log_every=2, checkpoint_every=3,
@@ -76,20 +80,22 @@ if ! grep -q " done$" "$run/train.log" 2>/dev/null; then
   fi
 fi
 
-stage "4. evaluation on the test split (the paper's table beside it)"
+stage "4. evaluation on each period's test split, pooled beside the paper's table"
 mkdir -p "$out/eval"
 if [ "$smoke" = 1 ]; then eval_args=(--max_scenes 20 --samples 5 --sampler ddim --ddim_steps 2 --bootstrap 50)
 else eval_args=(--max_scenes 5000 --samples 20 --sampler ddim --ddim_steps 10); fi
-if [ ! -f "$out/eval/test.json" ]; then
-  "$build/eval/equidiff_eval" --weights "$run/best.safetensors" --data "$out/datasets/ngsim-test.safetensors" \
-    "${eval_args[@]}" --json "$out/eval/test.json.tmp" > "$out/eval/test.md"
-  mv "$out/eval/test.json.tmp" "$out/eval/test.json"
-fi
-$py "$repo/training/tools/paper_comparison.py" "$out/eval/test.json" | tee "$out/eval/paper_comparison.md"
+for test in "$out"/datasets/*-test.safetensors; do
+  name=$(basename "$test" -test.safetensors)
+  [ -f "$out/eval/$name.json" ] && continue
+  "$build/eval/equidiff_eval" --weights "$run/best.safetensors" --data "$test" "${eval_args[@]}" \
+    --json "$out/eval/$name.json.tmp" > "$out/eval/$name.md"
+  mv "$out/eval/$name.json.tmp" "$out/eval/$name.json"
+done
+$py "$repo/training/tools/paper_comparison.py" "$out"/eval/*.json | tee "$out/eval/paper_comparison.md"
 
 stage "5. finalize"
 weights="$out/equidiff-ngsim.safetensors"
-$py "$repo/training/tools/finalize_weights.py" "$run/best.safetensors" "$out/eval/test.json" "$weights"
+$py "$repo/training/tools/finalize_weights.py" "$run/best.safetensors" "$out"/eval/*.json "$weights"
 
 stage "6. serve"
 if [ "$smoke" = 0 ]; then
@@ -104,7 +110,7 @@ for _ in $(seq 100); do grep -q "^listening on port" "$out/server.out" && break;
 port=$(sed -n 's/^listening on port \([0-9]*\)$/\1/p' "$out/server.out")
 [ -n "$port" ] || { echo "the server did not start" >&2; exit 1; }
 "$build/client/equidiff_client" health --address "127.0.0.1:$port" | tee "$out/health.txt"
-"$build/client/equidiff_client" predict --address "127.0.0.1:$port" --data "$out/datasets/ngsim-test.safetensors" \
+"$build/client/equidiff_client" predict --address "127.0.0.1:$port" --data "$test" \
   --index 0 --samples 5 --sampler ddim --ddim_steps 2 > "$out/predict.txt"
 kill -TERM "$server"
 wait "$server"

@@ -131,6 +131,15 @@ class PooledScenes:
     def __len__(self):
         return int(self.offsets[-1])
 
+    # Whole columns, concatenated (read once, e.g. for residual_rms at the start of a run).
+    @property
+    def target(self):
+        return torch.cat([p.target for p in self.parts])
+
+    @property
+    def future(self):
+        return torch.cat([p.future for p in self.parts])
+
     def batch(self, idx):
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         which = np.searchsorted(self.offsets, idx, side="right") - 1

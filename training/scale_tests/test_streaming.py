@@ -50,6 +50,8 @@ def test_pooled_files_are_one_shuffled_index_space(real_datasets):
     ram = [SceneDataset(real_datasets[s]) for s in ("val", "test")]
     pool = PooledScenes(parts)
     assert len(pool) == len(parts[0]) + len(parts[1])
+    assert torch.equal(pool.target, torch.cat([r.target for r in ram]))
+    assert torch.equal(pool.future, torch.cat([r.future for r in ram]))
     idx = torch.randint(0, len(pool), (300,), generator=torch.Generator().manual_seed(4))
     from_second = idx >= len(parts[0])
     assert 0 < int(from_second.sum()) < len(idx)          # one batch mixes both files
