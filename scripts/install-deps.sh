@@ -10,5 +10,5 @@ DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recomme
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libspdlog-dev \
   libcpp-httplib-dev pkg-config \
   libgtest-dev libgmock-dev \
-  python3 python3-numpy python3-torch python3-pytest python3-grpcio \
+  python3 python3-numpy python3-torch python3-pytest python3-grpcio python3-protobuf \
   sumo sumo-tools python3-matplotlib

@@ -55,7 +55,9 @@ double SvgChart::Y(double y) const { return height_ - kBottom - y / y_max_ * (he
 
 void SvgChart::Bar(double x0, double x1, double y0, double y1, const std::string& colour, const std::string& attrs,
                    const std::string& title) {
-  absl::StrAppendFormat(&body_, "<rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\" fill=\"%s\" stroke=\"white\" stroke-width=\"0.5\" %s><title>%s</title></rect>\n",
+  absl::StrAppendFormat(&body_,
+                        "<rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\" fill=\"%s\" stroke=\"white\" "
+                        "stroke-width=\"0.5\" %s><title>%s</title></rect>\n",
                         X(x0), Y(y1), std::max(0.0, X(x1) - X(x0)), std::max(0.0, Y(y0) - Y(y1)), colour, attrs,
                         XmlEscape(title));
 }
