@@ -30,8 +30,9 @@
 #include "scene_json.h"
 #include "svg_plot.h"
 
-ABSL_FLAG(std::string, address, "127.0.0.1:50051", "server address(es), comma-separated for round robin");
-ABSL_FLAG(std::string, scene, "", "scene JSON file");
+ABSL_FLAG(std::string, address, "127.0.0.1:50051",
+          "server host:port, or several literal IP:port entries, comma-separated, balanced round robin (every subcommand)");
+ABSL_FLAG(std::string, scene, "", "scene JSON file (predict, stream; load sends it when there is no --data)");
 ABSL_FLAG(std::string, ngsim, "", "NGSIM-layout file to take the scene from (with --vehicle and --frame)");
 ABSL_FLAG(int, vehicle, -1, "vehicle id in --ngsim");
 ABSL_FLAG(int, frame, -1, "frame (10 Hz, even) in --ngsim");
@@ -39,7 +40,7 @@ ABSL_FLAG(std::string, data, "", "dataset file (build_dataset output): scenes fo
 ABSL_FLAG(int, index, -1, "sample index in --data for predict/stream");
 ABSL_FLAG(int, samples, 20, "samples per target");
 ABSL_FLAG(uint64_t, seed, 1, "noise seed: sample i of target j uses stream (seed + j, i); load: scene k seed + k");
-ABSL_FLAG(std::string, sampler, "ddpm", "ddpm or ddim");
+ABSL_FLAG(std::string, sampler, "ddpm", "ddpm or ddim (any other name is refused)");
 ABSL_FLAG(int, ddim_steps, 20, "with --sampler ddim: sampler steps, 2 .. 200");
 ABSL_FLAG(std::string, svg, "", "predict/stream: write an SVG figure of the samples, mean and 95 % ellipses here");
 ABSL_FLAG(bool, json, false, "print the raw reply as JSON");
