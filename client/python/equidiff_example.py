@@ -1,4 +1,5 @@
-"""A short EquiDiff client for researchers, on Debian's python3-grpcio.
+"""A short EquiDiff client on Debian's python3-grpcio, using the raw stubs. For numpy arrays in
+and out, use the equidiff_client library that the build assembles (docs/python-client.md).
 
 Generate the stubs once (Debian's protoc and grpc_python_plugin):
     protoc -I proto --python_out=OUT --grpc_out=OUT \

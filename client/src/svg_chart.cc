@@ -74,10 +74,12 @@ void SvgChart::Dot(double x, double y, const std::string& colour, const std::str
 }
 
 void SvgChart::Marker(double x, const std::string& label, const std::string& colour) {
+  const bool near_right = X(x) > width_ - kRight - 80;  // label on the line's left, inside the figure
   absl::StrAppendFormat(&body_,
                         "<line x1=\"%.2f\" x2=\"%.2f\" y1=\"%.1f\" y2=\"%.1f\" stroke=\"%s\" stroke-dasharray=\"4 3\"/>"
-                        "<text x=\"%.2f\" y=\"%.1f\" fill=\"%s\">%s</text>\n",
-                        X(x), X(x), Y(0), Y(y_max_), colour, X(x) + 3, Y(y_max_) + 10, colour, XmlEscape(label));
+                        "<text x=\"%.2f\" y=\"%.1f\" fill=\"%s\" text-anchor=\"%s\">%s</text>\n",
+                        X(x), X(x), Y(0), Y(y_max_), colour, X(x) + (near_right ? -3 : 3), Y(y_max_) + 10, colour,
+                        near_right ? "end" : "start", XmlEscape(label));
 }
 
 void SvgChart::Legend(const std::vector<std::pair<std::string, std::string>>& label_and_colour) {
