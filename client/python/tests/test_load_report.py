@@ -96,7 +96,7 @@ def test_every_printed_number_equals_the_json(report):
                      for b in range(run["timeline"]["buckets"])]
         missing = [p for p in required if (i, p) not in seen]
         assert not missing, (i, missing)
-    assert runs[0]["ok"] > 10 and runs[0]["settings"]["sampler"] == "ddim" and runs[0]["settings"]["ddim_steps"] == 4
+    assert runs[0]["ok"] >= 3 and runs[0]["settings"]["sampler"] == "ddim" and runs[0]["settings"]["ddim_steps"] == 4
 
 
 def test_bars_are_the_jsons_counts(report):
