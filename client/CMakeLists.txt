@@ -1,6 +1,6 @@
 # Sample client: predict, stream, load test, plots.
 add_library(equidiff_client_lib src/scene_json.cc src/svg_plot.cc src/load_test.cc src/channel.cc src/sampler_flag.cc
-            src/svg_chart.cc src/html_report.cc)
+            src/svg_chart.cc src/html_report.cc src/tls_credentials.cc)
 target_include_directories(equidiff_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(equidiff_client_lib PUBLIC equidiff_model equidiff_proto gRPC::grpc++ nlohmann_json::nlohmann_json
                       absl::strings absl::str_format)

@@ -100,6 +100,20 @@ target_compile_definitions(server_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TA
 add_dependencies(server_process_test equidiff_server)
 add_test(NAME server_process_test COMMAND server_process_test)
 
+# TLS and mutual TLS with certificates openssl makes at test time.
+find_program(OPENSSL_BIN openssl)
+if(OPENSSL_BIN)
+  add_executable(tls_test tls_test.cc)
+  target_link_libraries(tls_test PRIVATE equidiff_server_lib equidiff_client_lib equidiff_test_support GTest::gmock
+                        GTest::gtest_main)
+  target_compile_definitions(tls_test PRIVATE EQUIDIFF_MAKE_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/tls/make_certs.sh"
+                             EQUIDIFF_CLIENT_BIN="$<TARGET_FILE:equidiff_client>")
+  add_dependencies(tls_test equidiff_client)
+  add_test(NAME tls_test COMMAND tls_test)
+else()
+  message(STATUS "openssl not found: the TLS test is skipped")
+endif()
+
 # The scheduler alone on a manual clock (no gRPC, no sleeping on the wall clock).
 add_executable(scheduler_test scheduler_test.cc)
 target_link_libraries(scheduler_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)

@@ -30,9 +30,9 @@ using ::testing::Not;
 class ServerProcess {
  public:
   explicit ServerProcess(std::vector<std::string> args, int max_files = 0) {
-    char name[] = "/tmp/equidiff-server-XXXXXX";
-    out_fd_ = mkstemp(name);
-    unlink(name);
+    std::string name = ::testing::TempDir() + "equidiff-server-XXXXXX";
+    out_fd_ = mkstemp(name.data());
+    unlink(name.c_str());
     pid_ = fork();
     if (pid_ == 0) {
       if (max_files > 0) {

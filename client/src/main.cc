@@ -24,6 +24,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "channel.h"
+#include "tls_credentials.h"
 #include "html_report.h"
 #include "load_test.h"
 #include "sampler_flag.h"
@@ -55,6 +56,9 @@ ABSL_FLAG(std::string, sweep, "", "load: comma-separated concurrency levels, one
 ABSL_FLAG(int, max_scenes, 200, "load: scenes taken from --data");
 ABSL_FLAG(std::string, json_out, "", "load: write the report(s) as JSON here");
 ABSL_FLAG(std::string, html_out, "", "load: write the report(s) as one self-contained HTML page here");
+ABSL_FLAG(std::string, ca, "", "TLS: PEM CA that signed the server's certificate (the server runs with --ssl_cert)");
+ABSL_FLAG(std::string, cert, "", "mutual TLS: this client's PEM certificate (the server runs with --ssl_client_ca)");
+ABSL_FLAG(std::string, key, "", "mutual TLS: the PEM private key of --cert");
 
 using namespace equidiff;
 using namespace equidiff::client;
@@ -62,7 +66,12 @@ using namespace equidiff::client;
 namespace {
 
 // Every subcommand's channel (one construction, so --address means the same everywhere).
-absl::StatusOr<std::shared_ptr<grpc::Channel>> Channel() { return MakeChannel(absl::GetFlag(FLAGS_address)); }
+absl::StatusOr<std::shared_ptr<grpc::Channel>> Channel() {
+  auto credentials =
+      MakeChannelCredentials({absl::GetFlag(FLAGS_ca), absl::GetFlag(FLAGS_cert), absl::GetFlag(FLAGS_key)});
+  if (!credentials.ok()) return credentials.status();
+  return MakeChannel(absl::GetFlag(FLAGS_address), *credentials);
+}
 
 absl::Status ApplyOptions(v1::PredictRequest* r) {
   auto sampler = ParseSampler(absl::GetFlag(FLAGS_sampler));
