@@ -1,6 +1,6 @@
 """The repository's documentation is complete on its own: every relative link in README.md and
 docs/*.md points to a file that exists (and, with #anchor, to a heading of that page), every
-docs/PAGE.md#anchor cited in a code comment resolves, and nothing cites the design notes
+docs/<page>.md#<anchor> cited in a code comment resolves, and nothing cites the design notes
 (MODEL.md, DATA.md, SERVING.md, ARCHITECTURE.md) that are not part of the repository.
 
 usage: python3 tests/docs_links_test.py [REPO_ROOT]
