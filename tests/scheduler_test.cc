@@ -53,7 +53,22 @@ class SchedulerTest : public ::testing::Test {
   std::mt19937 gen_{3};
 };
 
-TEST_F(SchedulerTest, DeadlinesExpireInTheQueueAndDuringDiffusionAsTheClockMoves) {
+TEST_F(SchedulerTest, DeadlineExpiresInTheQueueAsTheClockMoves) {
+  SchedulerOptions o;
+  o.max_queue_delay_ms = 1000;  // the idle thread holds the request that long on this clock
+  auto scheduler = Make(o);
+  auto queued = WorkFor(testing::RandomScene(gen_, 2), 2, {});
+  queued->deadline = clock_.Now() + 100ms;
+  auto queued_done = Watch(*queued);
+  ASSERT_TRUE(scheduler->Submit(queued).ok());
+  EXPECT_EQ(queued_done.wait_for(50ms), std::future_status::timeout);  // no time has passed
+  clock_.Advance(1100ms);
+  const absl::Status q = queued_done.get();
+  EXPECT_EQ(q.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(q.message()), HasSubstr("while queued"));
+}
+
+TEST_F(SchedulerTest, DeadlineExpiresDuringDiffusionAsTheClockMoves) {
   SchedulerOptions o;
   o.max_batch_rows = 1;  // 1000 DDPM rows one at a time: runs far longer than this test
   o.max_queue_delay_ms = 0;
@@ -62,21 +77,15 @@ TEST_F(SchedulerTest, DeadlinesExpireInTheQueueAndDuringDiffusionAsTheClockMoves
   running->deadline = clock_.Now() + 500ms;
   auto running_done = Watch(*running);
   ASSERT_TRUE(scheduler->Submit(running).ok());
-  auto queued = WorkFor(testing::RandomScene(gen_, 2), 2, {});
-  queued->deadline = clock_.Now() + 100ms;
-  auto queued_done = Watch(*queued);
-  ASSERT_TRUE(scheduler->Submit(queued).ok());
-  // No time passes: both are still there (the running one mid-diffusion, the other queued).
-  EXPECT_EQ(queued_done.wait_for(50ms), std::future_status::timeout);
-  clock_.Advance(200ms);
-  const absl::Status q = queued_done.get();
-  EXPECT_EQ(q.code(), absl::StatusCode::kDeadlineExceeded);
-  EXPECT_THAT(std::string(q.message()), HasSubstr("while queued"));
-  EXPECT_EQ(running_done.wait_for(0ms), std::future_status::timeout);
+  EXPECT_EQ(running_done.wait_for(50ms), std::future_status::timeout);
   clock_.Advance(400ms);
+  EXPECT_EQ(running_done.wait_for(50ms), std::future_status::timeout);  // 100 ms still left
+  clock_.Advance(200ms);
   const absl::Status r = running_done.get();
   EXPECT_EQ(r.code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_THAT(std::string(r.message()), HasSubstr("during diffusion"));
+  EXPECT_GT(running->rows_done, 0);
+  EXPECT_LT(running->rows_done, 1000);
 }
 
 TEST_F(SchedulerTest, IdleThreadWaitsTheQueueDelayThenStartsBothRequestsInOneStep) {
@@ -124,6 +133,26 @@ TEST_F(SchedulerTest, DrainWaitsOnTheSchedulersClock) {
   EXPECT_FALSE(drained.get());
   EXPECT_EQ(done.get().code(), absl::StatusCode::kUnavailable);
   EXPECT_EQ(scheduler->Submit(WorkFor(testing::RandomScene(gen_, 1), 1, {})).code(), absl::StatusCode::kUnavailable);
+}
+
+TEST_F(SchedulerTest, QueueIsBoundedByWorkNotRequestCount) {
+  SchedulerOptions o;
+  o.max_queue_delay_ms = 1000;  // the idle thread holds what arrives: the queue fills
+  o.max_queue_work = 1000;      // row-steps
+  auto scheduler = Make(o);
+  auto a = WorkFor(testing::RandomScene(gen_, 2), 4, {});  // 4 DDPM rows x 200 = 800 row-steps
+  auto a_done = Watch(*a);
+  ASSERT_TRUE(scheduler->Submit(a).ok());
+  const absl::Status full = scheduler->Submit(WorkFor(testing::RandomScene(gen_, 2), 4, {}));
+  EXPECT_EQ(full.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(std::string(full.message()),
+              HasSubstr("800 row-steps waiting and this request needs 800 (--max_queue_work=1000)"));
+  auto small = WorkFor(testing::RandomScene(gen_, 2), 4, {SamplerKind::kDdim, 20});  // 80 row-steps still fit
+  auto small_done = Watch(*small);
+  EXPECT_TRUE(scheduler->Submit(small).ok());
+  clock_.Advance(1000ms);
+  EXPECT_TRUE(a_done.get().ok());
+  EXPECT_TRUE(small_done.get().ok());
 }
 
 }  // namespace

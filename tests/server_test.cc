@@ -395,5 +395,74 @@ TEST(ServerStartTest, RefusesBadWeights) {
   EXPECT_THAT(std::string(s.status().message()), HasSubstr("cannot open"));
 }
 
+// Admission (issue 12, rows 4 and 5): a row limit per request, small requests share the batch
+// with huge ones, and a call that cannot finish in time is refused at once, not mid-diffusion.
+TEST(ServerAdmissionTest, RowLimitIsResourceExhaustedNamingTheFlag) {
+  ServerOptions o;
+  o.scheduler.max_request_rows = 50;
+  auto server = StartServer(o);
+  std::mt19937 gen(2);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  auto st = Stub(server->port())->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 51, 1, {}), &resp);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(st.error_message(), HasSubstr("51 sample rows (1 targets x 51 samples), more than --max_request_rows=50"));
+  grpc::ClientContext ctx2;
+  EXPECT_TRUE(Stub(server->port())->Predict(&ctx2, RequestFor(testing::RandomScene(gen, 2), 50, 1, {SamplerKind::kDdim, 5}), &resp).ok());
+}
+
+TEST(ServerAdmissionTest, SmallRequestIsNotStuckBehindAHugeOne) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 4;  // the huge request alone would fill 100 waves of 200 steps
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  const int port = server->port();
+  std::mt19937 gen(4);
+  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});
+  auto big = std::async(std::launch::async, [&] {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, huge, &resp);
+  });
+  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const Scene small_scene = testing::RandomScene(gen, 1);
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  auto st = Stub(port)->Predict(&ctx, RequestFor(small_scene, 1, 3, {SamplerKind::kDdim, 5}), &resp);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  // It ran beside the huge one (which still has most of its rows to go), with its solo result.
+  EXPECT_EQ(big.wait_for(std::chrono::seconds(0)), std::future_status::timeout);
+  ExpectSame(resp.targets(0), Offline(server->engine(), small_scene, 1, 3, {SamplerKind::kDdim, 5}));
+  server->Shutdown(std::chrono::milliseconds(0));
+  big.get();
+}
+
+TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 4;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  const int port = server->port();
+  std::mt19937 gen(5);
+  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // 80,000 row-steps ahead
+  auto big = std::async(std::launch::async, [&] {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, huge, &resp);
+  });
+  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a few steps measured
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
+  v1::PredictResponse resp;
+  auto st = Stub(port)->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 100, 1, {}), &resp);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(st.error_message(), HasSubstr("cannot finish before the deadline: estimated"));
+  server->Shutdown(std::chrono::milliseconds(0));
+  big.get();
+}
+
 }  // namespace
 }  // namespace equidiff::server

@@ -1,5 +1,6 @@
 #include "batch_runner.h"
 
+#include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
 
 namespace equidiff::server {
@@ -10,18 +11,14 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 }  // namespace
 
 BatchRunner::BatchRunner(const Engine& engine, int max_rows, int step_threads, Metrics* metrics,
-                         const TimeSource& clock, FinishFn finish)
+                         const TimeSource& clock, StepRate* rate, std::atomic<int64_t>* active_work, FinishFn finish)
     : engine_(engine),
       metrics_(metrics),
       clock_(clock),
+      rate_(rate),
+      active_work_(active_work),
       finish_(std::move(finish)),
       batch_(engine.params(), max_rows, step_threads) {}
-
-int BatchRunner::room() const {
-  int room = batch_.capacity() - batch_.active();
-  for (const auto& w : active_) room -= w->rows_waiting();
-  return room;
-}
 
 void BatchRunner::Finish(Work& work, const absl::Status& status) {
   for (int& slot : work.slots)
@@ -30,7 +27,10 @@ void BatchRunner::Finish(Work& work, const absl::Status& status) {
       slot = -1;
     }
   const auto now = clock_.Now();
-  if (work.diffusion_start != Clock::time_point{}) work.diffusion_ms = Ms(now - work.diffusion_start);
+  if (work.diffusion_start != Clock::time_point{}) {
+    work.diffusion_ms = Ms(now - work.diffusion_start);
+    *active_work_ -= work.row_steps() - work.row_steps_done;
+  }
   work.total_ms = Ms(now - work.accepted);
   if (status.ok()) {
     metrics_->SamplesDone(work.total_rows());
@@ -44,11 +44,18 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   if (Expired(*w, clock_.Now())) return Finish(*w, absl::DeadlineExceededError("deadline passed while queued"));
   if (w->cancelled) return Finish(*w, absl::CancelledError("cancelled by the client while queued"));
   const auto t0 = clock_.Now();
+  if (w->deadline && rate_->known()) {
+    const double need_s = w->schedule.iterations() * rate_->step_seconds();
+    const double left_s = std::chrono::duration<double>(*w->deadline - t0).count();
+    if (need_s > left_s)
+      return Finish(*w, absl::DeadlineExceededError(absl::StrFormat(
+                            "cannot finish before the deadline: its %d iterations need an estimated %.0f ms "
+                            "(%.2f ms/step), %.0f ms left after %.0f ms queued; not started",
+                            w->schedule.iterations(), need_s * 1e3, rate_->step_seconds() * 1e3, left_s * 1e3,
+                            Ms(t0 - w->accepted))));
+  }
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
-  auto schedule = engine_.MakeSchedule(w->request.sampler);
-  if (!schedule.ok()) return Finish(*w, schedule.status());
-  w->schedule = std::move(*schedule);
   // Each agent's GRU runs once for the whole request, shared by every target it is near.
   std::vector<TargetRef> refs;
   for (const auto& t : w->request.targets) refs.push_back(t.ref);
@@ -59,19 +66,24 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   w->slots.assign(w->total_rows(), -1);
   w->context_ms = Ms(clock_.Now() - t0);
   w->diffusion_start = clock_.Now();
+  *active_work_ += w->row_steps();
   active_.push_back(std::move(w));
 }
 
 void BatchRunner::FillRows() {
-  for (auto& w : active_) {
-    const int per_target = w->request.samples;
-    while (w->next_row < w->total_rows() && !batch_.full()) {
-      const int r = w->next_row++;
-      const int target = r / per_target, sample = r % per_target;
-      RowSpec spec{&w->contexts[target], &w->schedule, w->request.seed + static_cast<uint64_t>(target),
-                   static_cast<uint64_t>(sample), nullptr, static_cast<uint64_t>(r)};
-      w->slots[r] = batch_.Add(spec);
-    }
+  while (!batch_.full()) {
+    Work* next = nullptr;
+    for (auto& w : active_)
+      if (w->rows_waiting() > 0 && (!next || std::pair(w->rows_running, w->rows_done) <
+                                                  std::pair(next->rows_running, next->rows_done)))
+        next = w.get();
+    if (!next) break;
+    const int r = next->next_row++;
+    const int target = r / next->request.samples, sample = r % next->request.samples;
+    RowSpec spec{&next->contexts[target], &next->schedule, next->request.seed + static_cast<uint64_t>(target),
+                 static_cast<uint64_t>(sample), nullptr, static_cast<uint64_t>(r)};
+    next->slots[r] = batch_.Add(spec);
+    ++next->rows_running;
   }
   ReportActiveRows();
 }
@@ -80,7 +92,11 @@ void BatchRunner::Step() {
   const auto t0 = clock_.Now();
   const int rows = batch_.active();
   batch_.Step();
-  metrics_->BatchStep(rows, std::chrono::duration<double>(clock_.Now() - t0).count());
+  const double seconds = std::chrono::duration<double>(clock_.Now() - t0).count();
+  metrics_->BatchStep(rows, seconds);
+  rate_->Observe(rows, seconds);
+  for (auto& w : active_) w->row_steps_done += w->rows_running;
+  *active_work_ -= rows;
   spdlog::trace("step: {} rows, {} requests", rows, active_.size());
   Harvest();
   Retire();
@@ -94,6 +110,7 @@ void BatchRunner::Harvest() {
       if (r < w->total_rows() && w->slots[r] >= 0 && &w->schedule == row.schedule) {
         w->samples[r / w->request.samples][r % w->request.samples] = std::move(traj);
         w->slots[r] = -1;
+        --w->rows_running;
         ++w->rows_done;
         return;
       }
@@ -123,9 +140,11 @@ void BatchRunner::Retire() {
     if (w.rows_done == w.total_rows()) {
       end = absl::OkStatus();
     } else if (Expired(w, now)) {
-      end = absl::DeadlineExceededError("deadline passed during diffusion");
+      end = absl::DeadlineExceededError(w.next_row == 0 ? "deadline passed while queued for batch rows"
+                                                        : "deadline passed during diffusion");
     } else if (w.cancelled) {
-      end = absl::CancelledError("cancelled by the client during diffusion");
+      end = absl::CancelledError(w.next_row == 0 ? "cancelled by the client while queued for batch rows"
+                                                 : "cancelled by the client during diffusion");
     } else if (w.on_snapshot && w.slots[0] >= 0) {
       SendSnapshot(w);
     }

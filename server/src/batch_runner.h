@@ -4,6 +4,8 @@
 // expired requests. Used by one thread only, so it needs no lock.
 #pragma once
 
+#include <algorithm>
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <vector>
@@ -11,6 +13,7 @@
 #include "absl/status/status.h"
 #include "equidiff/engine.h"
 #include "metrics.h"
+#include "step_rate.h"
 #include "work.h"
 
 namespace equidiff::server {
@@ -19,18 +22,26 @@ class BatchRunner {
  public:
   // `finish` reports a request's end (after its rows have left the batch).
   using FinishFn = std::function<void(Work&, const absl::Status&)>;
+  // Reports every step to `rate`, and keeps `active_work` (row-steps admitted and not yet
+  // run, shared by every runner) up to date.
   BatchRunner(const Engine& engine, int max_rows, int step_threads, Metrics* metrics, const TimeSource& clock,
-              FinishFn finish);
+              StepRate* rate, std::atomic<int64_t>* active_work, FinishFn finish);
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
-  // Batch rows no admitted request is still waiting for.
-  int room() const;
+  // How many more requests may start now: one per free row, and no more requests than rows
+  // (each admitted request holds at least one row once its turn comes).
+  int openings() const {
+    return std::min(batch_.capacity() - batch_.active(), batch_.capacity() - static_cast<int>(active_.size()));
+  }
 
-  // A request taken from the queue: rejected if it expired or was cancelled there, otherwise
-  // encoded and admitted.
+  // A request taken from the queue: rejected if it expired or was cancelled there or can no
+  // longer finish in time (its iterations at the measured step time), otherwise encoded and
+  // admitted.
   void Start(std::shared_ptr<Work> work);
-  // Gives free rows to admitted requests that still have rows waiting.
+  // Gives free rows to admitted requests with rows waiting, fairly: each free row goes to the
+  // request with the fewest rows in the batch (then the fewest finished, then the earliest
+  // admitted), so a small request starts at once beside a huge one instead of after it.
   void FillRows();
   // One diffusion step, then harvest, snapshots and retirement.
   void Step();
@@ -47,6 +58,8 @@ class BatchRunner {
   const Engine& engine_;
   Metrics* metrics_;
   const TimeSource& clock_;
+  StepRate* rate_;
+  std::atomic<int64_t>* active_work_;
   FinishFn finish_;
   DiffusionBatch batch_;
   std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished

@@ -19,6 +19,11 @@ ABSL_FLAG(std::string, metrics_address, "0.0.0.0:9090", "Prometheus /metrics HTT
 ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per compute thread)");
 ABSL_FLAG(double, max_queue_delay_ms, 2.0, "how long an idle compute thread waits to fill its first batch");
 ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int64_t, max_queue_work, 800000,
+          "work waiting to start, in row-steps (sample rows x sampler iterations); beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int, max_request_rows, 2000, "most sample rows (targets x samples_per_target) in one request");
+ABSL_FLAG(bool, reject_late, true,
+          "refuse (DEADLINE_EXCEEDED) at admission a call whose estimated completion is past its deadline");
 ABSL_FLAG(int, compute_threads, 1, "compute threads, each with its own batch");
 ABSL_FLAG(int, step_threads, 1, "threads splitting each batch's diffusion steps (lower latency)");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
@@ -91,6 +96,9 @@ int main(int argc, char** argv) {
   o.scheduler.max_batch_rows = absl::GetFlag(FLAGS_max_batch_rows);
   o.scheduler.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
   o.scheduler.max_queue_size = absl::GetFlag(FLAGS_max_queue_size);
+  o.scheduler.max_queue_work = absl::GetFlag(FLAGS_max_queue_work);
+  o.scheduler.max_request_rows = absl::GetFlag(FLAGS_max_request_rows);
+  o.scheduler.reject_late = absl::GetFlag(FLAGS_reject_late);
   o.scheduler.compute_threads = absl::GetFlag(FLAGS_compute_threads);
   o.scheduler.step_threads = absl::GetFlag(FLAGS_step_threads);
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);

@@ -8,6 +8,11 @@ absl::Status RequestQueue::Push(std::shared_ptr<Work> work) {
   if (size() >= max_requests_)
     return absl::ResourceExhaustedError(
         absl::StrCat("queue full: ", size(), " requests waiting (--max_queue_size=", max_requests_, ")"));
+  const int64_t cost = work->row_steps();
+  if (work_ + cost > max_work_)
+    return absl::ResourceExhaustedError(absl::StrCat("queue full: ", work_, " row-steps waiting and this request needs ",
+                                                     cost, " (--max_queue_work=", max_work_, ")"));
+  work_ += cost;
   queue_.push_back(std::move(work));
   return absl::OkStatus();
 }
@@ -22,6 +27,7 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeDropped(Clock::time_point n
   std::vector<std::shared_ptr<Work>> out;
   for (auto it = queue_.begin(); it != queue_.end();) {
     if ((*it)->cancelled || Expired(**it, now)) {
+      work_ -= (*it)->row_steps();
       out.push_back(std::move(*it));
       it = queue_.erase(it);
     } else {
@@ -31,10 +37,10 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeDropped(Clock::time_point n
   return out;
 }
 
-std::vector<std::shared_ptr<Work>> RequestQueue::TakeForRoom(int room) {
+std::vector<std::shared_ptr<Work>> RequestQueue::TakeFront(int count) {
   std::vector<std::shared_ptr<Work>> out;
-  while (!queue_.empty() && room > 0) {
-    room -= queue_.front()->total_rows();
+  while (!queue_.empty() && static_cast<int>(out.size()) < count) {
+    work_ -= queue_.front()->row_steps();
     out.push_back(std::move(queue_.front()));
     queue_.pop_front();
   }
@@ -44,6 +50,7 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeForRoom(int room) {
 std::vector<std::shared_ptr<Work>> RequestQueue::TakeAll() {
   std::vector<std::shared_ptr<Work>> out(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
   queue_.clear();
+  work_ = 0;
   return out;
 }
 

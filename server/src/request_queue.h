@@ -1,7 +1,9 @@
-// Requests accepted but not yet started, in arrival order. Not thread-safe: the scheduler
-// holds its lock around every call.
+// Requests accepted but not yet started, in arrival order, bounded by count and by work
+// (sample rows x sampler iterations: what the queue will cost to run). Not thread-safe: the
+// scheduler holds its lock around every call.
 #pragma once
 
+#include <cstdint>
 #include <deque>
 #include <memory>
 #include <vector>
@@ -13,25 +15,27 @@ namespace equidiff::server {
 
 class RequestQueue {
  public:
-  explicit RequestQueue(int max_requests) : max_requests_(max_requests) {}
+  RequestQueue(int max_requests, int64_t max_work) : max_requests_(max_requests), max_work_(max_work) {}
 
-  // RESOURCE_EXHAUSTED (naming the bound) when the request does not fit.
+  // RESOURCE_EXHAUSTED (naming the bound and its flag) when the request does not fit.
   absl::Status Push(std::shared_ptr<Work> work);
   bool empty() const { return queue_.empty(); }
   int size() const { return static_cast<int>(queue_.size()); }
   const Work& front() const { return *queue_.front(); }
-  int rows() const;  // sample rows of every queued request
+  int rows() const;                      // sample rows of every queued request
+  int64_t work() const { return work_; }  // their row-steps
 
   // Removes the cancelled and expired requests (they leave at once, not when their turn comes).
   std::vector<std::shared_ptr<Work>> TakeDropped(Clock::time_point now);
-  // Removes requests in arrival order while `room` (free batch rows) is left; each takes
-  // its rows from it.
-  std::vector<std::shared_ptr<Work>> TakeForRoom(int room);
+  // Removes up to `count` requests in arrival order.
+  std::vector<std::shared_ptr<Work>> TakeFront(int count);
   std::vector<std::shared_ptr<Work>> TakeAll();
 
  private:
   const int max_requests_;
+  const int64_t max_work_;
   std::deque<std::shared_ptr<Work>> queue_;
+  int64_t work_ = 0;
 };
 
 }  // namespace equidiff::server

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
 
 namespace equidiff::server {
@@ -11,7 +13,7 @@ Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* me
       options_(options),
       metrics_(metrics),
       clock_(options.clock ? *options.clock : SteadyTime()),
-      queue_(options.max_queue_size) {
+      queue_(options.max_queue_size, options.max_queue_work) {
   for (int i = 0; i < std::max(1, options_.compute_threads); ++i) threads_.emplace_back([this, i] { Loop(i); });
 }
 
@@ -26,16 +28,40 @@ Scheduler::~Scheduler() {
 }
 
 absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
+  const PreparedRequest& r = work->request;
+  if (work->total_rows() > options_.max_request_rows)
+    return absl::ResourceExhaustedError(absl::StrCat("request has ", work->total_rows(), " sample rows (", r.targets.size(),
+                                                     " targets x ", r.samples, " samples), more than --max_request_rows=",
+                                                     options_.max_request_rows));
+  auto schedule = engine_.MakeSchedule(r.sampler);
+  if (!schedule.ok()) return schedule.status();
+  work->schedule = std::move(*schedule);
   {
     absl::MutexLock l(&mu_);
     if (!accepting_) return absl::UnavailableError("server is shutting down");
     work->accepted = clock_.Now();
+    if (auto s = CheckDeadline(*work, queue_.work() + active_work_.load()); !s.ok()) return s;
     if (auto s = queue_.Push(std::move(work)); !s.ok()) return s;
     ++in_flight_;
     metrics_->SetQueueDepth(queue_.size());
   }
   work_cv_.Signal();
   return absl::OkStatus();
+}
+
+// Time to finish = the work ahead and its own at the measured rate of every compute thread,
+// and never less than its own iterations at the measured step time.
+absl::Status Scheduler::CheckDeadline(const Work& w, int64_t ahead) const {
+  if (!options_.reject_late || !w.deadline || !rate_.known()) return absl::OkStatus();
+  const double rate = rate_.row_steps_per_second() * std::max(1, options_.compute_threads);
+  const double own_s = w.schedule.iterations() * rate_.step_seconds();
+  const double estimate_s = std::max(own_s, static_cast<double>(ahead + w.row_steps()) / rate);
+  const double left_s = std::chrono::duration<double>(*w.deadline - clock_.Now()).count();
+  if (estimate_s <= left_s) return absl::OkStatus();
+  return absl::DeadlineExceededError(absl::StrFormat(
+      "cannot finish before the deadline: estimated %.0f ms (%d row-steps ahead + %d of its own at %.0f row-steps/s, "
+      "%d iterations at %.2f ms/step), deadline in %.0f ms",
+      estimate_s * 1e3, ahead, w.row_steps(), rate, w.schedule.iterations(), rate_.step_seconds() * 1e3, left_s * 1e3));
 }
 
 int Scheduler::queue_depth() const {
@@ -80,14 +106,16 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
     in.fresh = queue_.TakeAll();
   } else {
     in.fresh = queue_.TakeDropped(clock_.Now());
-    for (auto& w : queue_.TakeForRoom(runner.room())) in.fresh.push_back(std::move(w));
+    // Rows are shared fairly between started requests (FillRows), so a new request starts as
+    // soon as a row is free, not when an earlier one has started all of its rows.
+    for (auto& w : queue_.TakeFront(runner.openings())) in.fresh.push_back(std::move(w));
   }
   metrics_->SetQueueDepth(queue_.size());
   return in;
 }
 
 void Scheduler::Loop(int thread_index) {
-  BatchRunner runner(engine_, options_.max_batch_rows, options_.step_threads, metrics_, clock_,
+  BatchRunner runner(engine_, options_.max_batch_rows, options_.step_threads, metrics_, clock_, &rate_, &active_work_,
                      [this](Work& w, const absl::Status& s) { Finish(w, s); });
   while (true) {
     Intake in = TakeRequests(runner);

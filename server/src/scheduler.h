@@ -6,6 +6,7 @@
 // for bit).
 #pragma once
 
+#include <atomic>
 #include <memory>
 #include <thread>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "equidiff/engine.h"
 #include "metrics.h"
 #include "request_queue.h"
+#include "step_rate.h"
 #include "work.h"
 
 namespace equidiff::server {
@@ -25,6 +27,13 @@ struct SchedulerOptions {
   // When a thread is idle, how long it may wait for more requests to fill its first batch.
   double max_queue_delay_ms = 2.0;
   int max_queue_size = 256;  // requests accepted but not yet admitted
+  // Work bound of that queue, in row-steps (sample rows x sampler iterations): what it will
+  // cost to run, whatever the mix of samplers (a DDPM row is 200, a DDIM-20 row 20).
+  int64_t max_queue_work = 800000;
+  int max_request_rows = 2000;  // targets x samples_per_target of one request
+  // Refuse at admission a request whose estimated completion (from the measured step rate)
+  // is past its deadline, rather than letting it die mid-diffusion.
+  bool reject_late = true;
   int compute_threads = 1;
   int step_threads = 1;  // threads that share each compute thread's diffusion steps
   const TimeSource* clock = nullptr;  // nullptr: the steady clock
@@ -35,7 +44,9 @@ class Scheduler {
   Scheduler(const Engine& engine, SchedulerOptions options, Metrics* metrics);
   ~Scheduler();  // cancels whatever is left and joins the threads
 
-  // RESOURCE_EXHAUSTED when the queue is full, UNAVAILABLE once draining has begun.
+  // RESOURCE_EXHAUSTED when the request has too many rows or the queue is full (by count or
+  // work), DEADLINE_EXCEEDED when it cannot finish before its deadline (the message gives the
+  // estimate), UNAVAILABLE once draining has begun.
   absl::Status Submit(std::shared_ptr<Work> work);
   // Stops accepting; waits until every accepted request has finished or `deadline` passes,
   // then cancels the rest (UNAVAILABLE). Returns true if everything finished in time.
@@ -53,11 +64,15 @@ class Scheduler {
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
+  // Why `work` cannot finish by its deadline with `ahead` row-steps before it, or OK.
+  absl::Status CheckDeadline(const Work& work, int64_t ahead) const;
 
   const Engine& engine_;
   const SchedulerOptions options_;
   Metrics* metrics_;
   const TimeSource& clock_;
+  StepRate rate_;
+  std::atomic<int64_t> active_work_{0};  // row-steps admitted to batches and not yet run
   mutable absl::Mutex mu_;
   absl::CondVar work_cv_;  // a request arrived, or stop_
   absl::CondVar idle_cv_;  // in_flight_ reached 0

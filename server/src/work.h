@@ -5,6 +5,7 @@
 #pragma once
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <vector>
@@ -29,17 +30,21 @@ struct Work {
   std::function<void(const absl::Status&, Work&)> on_done;
 
   // Filled by the scheduler.
+  Schedule schedule;  // at Submit
   std::vector<SceneContext> contexts;
-  Schedule schedule;
   std::vector<std::vector<std::vector<Point>>> samples;  // [target][sample][step], world frame
   std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
   int next_row = 0;        // rows below this have been admitted
   int rows_done = 0;
+  int rows_running = 0;    // rows in the batch now
+  int64_t row_steps_done = 0;
   double queue_ms = 0, context_ms = 0, diffusion_ms = 0, total_ms = 0;
   Clock::time_point diffusion_start;
 
   int total_rows() const { return static_cast<int>(request.targets.size()) * request.samples; }
   int rows_waiting() const { return total_rows() - next_row; }
+  // What the request costs to run: rows x its sampler's iterations (schedule set at Submit).
+  int64_t row_steps() const { return static_cast<int64_t>(total_rows()) * schedule.iterations(); }
 };
 
 // gRPC cancels a call when its deadline passes, and our copy of the deadline (converted from
