@@ -35,7 +35,7 @@ done
 [ -n "$csv" ] || { echo "usage: $0 [--smoke] [--nproc N] [--device D] [--out DIR] [--build DIR] EXPORT.csv" >&2; exit 2; }
 [ -f "$csv" ] || { echo "$csv: no such file" >&2; exit 2; }
 for tool in data/build_dataset eval/equidiff_eval server/equidiff_server client/equidiff_client; do
-  [ -x "$build/$tool" ] || { echo "$build/$tool missing: build it (cmake --build $build --target $(basename $tool))" >&2; exit 2; }
+  [ -x "$build/$tool" ] || { echo "$build/$tool missing: build the project first (cmake --build $build)" >&2; exit 2; }
 done
 mkdir -p "$out"
 stage() { echo "== $(date -u +%H:%M:%S) $*"; }
