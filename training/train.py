@@ -18,7 +18,6 @@ Re-running the same command resumes from RUN_DIR/checkpoint.pt (any number of pr
 import argparse
 import copy
 import json
-import math
 import os
 import subprocess
 import sys
@@ -106,6 +105,27 @@ def validate(model, ds, idx, samples, steps):
     return [float(rmse[h]) for h in HORIZONS]
 
 
+class Validation:
+    """The validation files, their evenly spread scenes and constant-velocity yardsticks."""
+
+    def __init__(self, conf):
+        self.paths = conf["val"] if isinstance(conf["val"], list) else [conf["val"]]
+        self.sets = [MappedSceneDataset(p) for p in self.paths]
+        self.idx = [spread_indices(v, conf["val_samples"]) for v in self.sets]
+        self.cv = [cv_rmse(v, i) for v, i in zip(self.sets, self.idx)]
+        self.draws, self.ddim_steps = conf["val_draws"], conf["val_ddim_steps"]
+
+    def run(self, model, step, out):
+        """-> (RMSE@1..5s per file, mean ratio to CV over every file and horizon), logged."""
+        rmse = [validate(model, v, i, self.draws, self.ddim_steps) for v, i in zip(self.sets, self.idx)]
+        ratios = [r / c for rs, cs in zip(rmse, self.cv) for r, c in zip(rs, cs)]
+        for path, r, cv in zip(self.paths, rmse, self.cv):
+            log(out, f"step {step} val {os.path.basename(path)} RMSE@1..5s (EMA, DDIM-{self.ddim_steps}, "
+                     f"mean of {self.draws}) " + " ".join(f"{x:.2f}" for x in r) +
+                     "  / CV " + " ".join(f"{x / c:.3f}" for x, c in zip(r, cv)))
+        return rmse, sum(ratios) / len(ratios)
+
+
 def file_names(entry):
     return [os.path.basename(p) for p in entry] if isinstance(entry, list) else os.path.basename(entry)
 
@@ -171,10 +191,7 @@ def main():
     torch.manual_seed(conf["seed"])
     gen = torch.Generator().manual_seed(conf["seed"])
     train = [open_training_set(p) for p in conf["train"]]
-    val_paths = conf["val"] if isinstance(conf["val"], list) else [conf["val"]]
-    vals = [MappedSceneDataset(p) for p in val_paths]
-    val_idx = [spread_indices(v, conf["val_samples"]) for v in vals]
-    val_cv = [cv_rmse(v, i) for v, i in zip(vals, val_idx)]
+    val = Validation(conf)
     weights_per_set = torch.tensor(conf.get("mix", [1.0] * len(train)), dtype=torch.float64)
     model, init_meta = build_model(conf, train)
     mcfg = model.cfg
@@ -205,10 +222,14 @@ def main():
         log(args.out, f"config {mcfg.to_json()}")
         if conf.get("init"):
             log(args.out, f"initialised from {conf['init']} ({init_steps} steps, {init_wall:.1f} min)")
-        log(args.out, f"train samples {[len(d) for d in train]}, mix {conf.get('mix')}, val {[len(v) for v in vals]}")
-        for path, cv in zip(val_paths, val_cv):
+        log(args.out, f"train samples {[len(d) for d in train]}, mix {conf.get('mix')}, val {[len(v) for v in val.sets]}")
+        for path, cv in zip(val.paths, val.cv):
             log(args.out, f"val {os.path.basename(path)} CV (last 0.2 s) RMSE@1..5s " + " ".join(f"{r:.2f}" for r in cv))
     net = distributed.wrap(NoisePredictor(model), rt)
+
+    def metadata(rmse, score):   # the export's metadata at the current step and wall time
+        return export_metadata(conf, train, init_meta, init_steps + step, init_wall + wall / 60, rmse, score)
+
     total, bs = conf["steps"], conf["batch"]
     rt.shard(bs)   # fail now, not at the first step, when the batch does not split evenly
     stop_step = total if args.stop_at is None else min(total, args.stop_at)
@@ -254,8 +275,7 @@ def main():
             running, t_last = [], time.time()
         if step % conf["checkpoint_every"] == 0 or step == total:
             if rt.is_main:
-                best_score = checkpoint(args.out, conf, model, ema, opt, gen, step, wall, best_score, rt,
-                                        vals, val_paths, val_idx, val_cv, train, init_meta, init_steps, init_wall)
+                best_score = checkpoint(args.out, val, metadata, model, ema, opt, gen, step, wall, best_score, rt)
             distributed.barrier(rt)
         elif step == stop_step:
             if rt.is_main:   # an interruption: the state only, no validation (an uninterrupted run has none here)
@@ -266,18 +286,11 @@ def main():
     distributed.stop(rt)
 
 
-def checkpoint(out, conf, model, ema, opt, gen, step, wall, best_score, rt, vals, val_paths, val_idx, val_cv,
-               train, init_meta, init_steps, init_wall):
+def checkpoint(out, val, metadata, model, ema, opt, gen, step, wall, best_score, rt):
     """Validation of the EMA model (on a CPU copy), exports, checkpoint; -> best score."""
     ema_cpu = copy.deepcopy(ema).cpu().eval() if rt.device.type != "cpu" else ema.eval()
-    rmse = [validate(ema_cpu, v, i, conf["val_draws"], conf["val_ddim_steps"]) for v, i in zip(vals, val_idx)]
-    ratios = [r / c for rs, cs in zip(rmse, val_cv) for r, c in zip(rs, cs)]
-    score = sum(ratios) / len(ratios)
-    for path, r, cv in zip(val_paths, rmse, val_cv):
-        log(out, f"step {step} val {os.path.basename(path)} RMSE@1..5s (EMA, DDIM-{conf['val_ddim_steps']}, "
-                 f"mean of {conf['val_draws']}) " + " ".join(f"{x:.2f}" for x in r) +
-                 "  / CV " + " ".join(f"{x / c:.3f}" for x, c in zip(r, cv)))
-    meta = export_metadata(conf, train, init_meta, init_steps + step, init_wall + wall / 60, rmse, score)
+    rmse, score = val.run(ema_cpu, step, out)
+    meta = metadata(rmse, score)
     weights.export(ema_cpu, os.path.join(out, "ema.safetensors"), meta)
     if score < best_score:
         best_score = score
