@@ -18,6 +18,7 @@ add_library(equidiff_model
   src/gemm.cc
   src/schedule.cc
   src/noise.cc
+  src/noise_frame.cc
   src/diffusion_batch.cc
   src/engine.cc
   src/stats.cc

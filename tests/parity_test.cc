@@ -58,7 +58,7 @@ TEST_F(ParityTest, FullSamplesMatchTwin) {
     spec.ddim_steps = run["steps"].get<int>();
     std::vector<SampleJob> jobs;
     for (size_t b = 0; b < scenes_.size(); ++b)
-      jobs.push_back({scenes_[b], run["num_samples"].get<int>(), run["seed"].get<uint64_t>() + b, spec});
+      jobs.push_back({scenes_[b], run["num_samples"].get<int>(), run["seed"].get<uint64_t>() + b, spec, NoiseFrame::kWorld});
     auto res = engine_->Run(jobs);
     ASSERT_TRUE(res.ok()) << res.status();
     for (size_t b = 0; b < scenes_.size(); ++b) {

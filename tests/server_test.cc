@@ -464,5 +464,35 @@ TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
   big.get();
 }
 
+// Frame-independent sampling (issue 12, row 12): noise is drawn in a frame fixed to the target,
+// so the same traffic in a rotated and translated map frame gets the same samples.
+TEST_F(ServerTest, RotatedAndTranslatedTrafficGetsTheSameSamples) {
+  std::mt19937 gen(21);
+  const Scene s = testing::RandomScene(gen, 5, {300, -40});
+  const Point shift{4.5e5, 3.7e6};  // a UTM-like frame
+  for (double angle : {0.7, 2.9, -1.9}) {
+    Scene moved = testing::RotateScene(s, angle);
+    for (auto* track : {&moved.target}) for (Point& p : *track) p = {p.x + shift.x, p.y + shift.y};
+    for (auto& n : moved.neighbours) for (Point& p : n) p = {p.x + shift.x, p.y + shift.y};
+    for (SamplerSpec sampler : {SamplerSpec{SamplerKind::kDdim, 10}, SamplerSpec{}}) {
+      v1::PredictResponse a, b;
+      grpc::ClientContext ca, cb;
+      ASSERT_TRUE(stub_->Predict(&ca, RequestFor(s, 5, 4, sampler), &a).ok());
+      ASSERT_TRUE(stub_->Predict(&cb, RequestFor(moved, 5, 4, sampler), &b).ok());
+      ASSERT_EQ(a.targets(0).samples_size(), 5);
+      ASSERT_EQ(b.targets(0).samples_size(), 5);
+      double worst = 0;
+      for (int i = 0; i < 5; ++i)
+        for (int t = 0; t < 25; ++t) {
+          const auto& p = a.targets(0).samples(i).points(t);
+          const auto& q = b.targets(0).samples(i).points(t);
+          const Point back = testing::Rotate({q.x() - shift.x, q.y() - shift.y}, -angle);
+          worst = std::max({worst, std::abs(back.x - p.x()), std::abs(back.y - p.y())});
+        }
+      EXPECT_LT(worst, 2e-3) << "angle " << angle << " (metres; world-frame noise differs by metres)";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace equidiff::server

@@ -100,11 +100,19 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
     schedules.push_back(std::move(*sch));
     results[j].samples.assign(jobs[j].num_samples, std::vector<Point>(config().future_len));
   }
-  for (size_t j = 0; j < jobs.size(); ++j)
+  std::vector<Eigen::Matrix2f> frames(jobs.size());
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    const Eigen::Matrix2f* rotation = nullptr;
+    if (jobs[j].rotate_noise) {
+      rotation = &jobs[j].noise_rotation;
+    } else if (jobs[j].noise_frame == NoiseFrame::kTargetHeading) {
+      frames[j] = TargetNoiseFrame(jobs[j].scene.target);
+      rotation = &frames[j];
+    }
     for (int i = 0; i < jobs[j].num_samples; ++i)
-      pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i),
-                         jobs[j].rotate_noise ? &jobs[j].noise_rotation : nullptr,
+      pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i), rotation,
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
+  }
 
   DiffusionBatch batch(params_, max_rows, threads);
   while (!pending.empty() || batch.active() > 0) {

@@ -62,6 +62,7 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   auto contexts = engine_.EncodeTargets(w->request.agents, refs);
   if (!contexts.ok()) return Finish(*w, contexts.status());
   w->contexts = std::move(*contexts);
+  for (const auto& t : w->request.targets) w->noise_frames.push_back(TargetNoiseFrame(w->request.agents[t.ref.agent]));
   w->samples.assign(w->request.targets.size(), std::vector<std::vector<Point>>(w->request.samples));
   w->slots.assign(w->total_rows(), -1);
   w->context_ms = Ms(clock_.Now() - t0);
@@ -81,7 +82,7 @@ void BatchRunner::FillRows() {
     const int r = next->next_row++;
     const int target = r / next->request.samples, sample = r % next->request.samples;
     RowSpec spec{&next->contexts[target], &next->schedule, next->request.seed + static_cast<uint64_t>(target),
-                 static_cast<uint64_t>(sample), nullptr, static_cast<uint64_t>(r)};
+                 static_cast<uint64_t>(sample), &next->noise_frames[target], static_cast<uint64_t>(r)};
     next->slots[r] = batch_.Add(spec);
     ++next->rows_running;
   }

@@ -32,6 +32,7 @@ struct Work {
   // Filled by the scheduler.
   Schedule schedule;  // at Submit
   std::vector<SceneContext> contexts;
+  std::vector<Eigen::Matrix2f> noise_frames;  // per target: TargetNoiseFrame, as Engine::Run
   std::vector<std::vector<std::vector<Point>>> samples;  // [target][sample][step], world frame
   std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
   int next_row = 0;        // rows below this have been admitted

@@ -12,6 +12,7 @@
 #include "absl/status/statusor.h"
 #include "equidiff/diffusion_batch.h"
 #include "equidiff/model_params.h"
+#include "equidiff/noise_frame.h"
 #include "equidiff/scene.h"
 
 namespace equidiff {
@@ -26,8 +27,10 @@ struct SampleJob {
   int num_samples = 20;
   uint64_t seed = 0;  // sample i draws from the stream (seed, i)
   SamplerSpec sampler;
-  // Rotation applied to every noise draw (z -> z R), for the rotated evaluation: a scene
-  // rotated by R with its noise rotated by R must give exactly the rotated samples.
+  // The frame the noise is drawn in (noise_frame.h): by default the target's heading frame,
+  // as the server does, so a rotated scene gives exactly the rotated samples by itself.
+  NoiseFrame noise_frame = NoiseFrame::kTargetHeading;
+  // An explicit rotation of every world-frame noise draw (z -> z R) instead of noise_frame.
   bool rotate_noise = false;
   Eigen::Matrix2f noise_rotation = Eigen::Matrix2f::Identity();
 };
