@@ -12,6 +12,7 @@ option(EQUIDIFF_NATIVE "Tune for this machine's CPU (-march=native); binaries th
 option(EQUIDIFF_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(EQUIDIFF_BUILD_TESTS "Build the test suite" ON)
 option(EQUIDIFF_BUILD_BENCH "Build the benchmarks" ON)
+option(EQUIDIFF_FUZZ "Build the libFuzzer harnesses in tests/fuzz (clang with -fsanitize=fuzzer)" OFF)
 
 # ccache, where installed, makes rebuilds in several build folders (Release, sanitizers) cheap.
 find_program(EQUIDIFF_CCACHE ccache)
@@ -25,6 +26,19 @@ endif()
 if(EQUIDIFF_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(EQUIDIFF_FUZZ)
+  # Coverage instrumentation in every library, so the fuzzer sees inside the code it drives.
+  include(CheckCXXSourceCompiles)
+  set(CMAKE_REQUIRED_LINK_OPTIONS -fsanitize=fuzzer)
+  check_cxx_source_compiles("extern \"C\" int LLVMFuzzerTestOneInput(const char*, unsigned long) { return 0; }"
+                            EQUIDIFF_HAVE_LIBFUZZER)
+  unset(CMAKE_REQUIRED_LINK_OPTIONS)
+  if(NOT EQUIDIFF_HAVE_LIBFUZZER)
+    message(FATAL_ERROR "EQUIDIFF_FUZZ needs clang with libFuzzer (Debian: clang libclang-rt-14-dev; CXX=clang++)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

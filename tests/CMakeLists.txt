@@ -178,3 +178,8 @@ equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride
 if(DEBIAN_PYTHON)
   add_test(NAME docs_links_test COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${CMAKE_SOURCE_DIR})
 endif()
+
+# libFuzzer harnesses and their short runs (EQUIDIFF_FUZZ=ON, set up by bench/fuzz.sh).
+if(EQUIDIFF_FUZZ)
+  add_subdirectory(fuzz)
+endif()
