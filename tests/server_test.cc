@@ -494,5 +494,89 @@ TEST_F(ServerTest, RotatedAndTranslatedTrafficGetsTheSameSamples) {
   }
 }
 
+// Streams (issue 12, rows 3 and 8) and the active-rows gauge (row 8).
+double MetricValue(InferenceServer& server, const std::string& name) {
+  const std::string text = server.metrics().Render();
+  const size_t at = text.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
+}
+
+// A stream of one target x 500 samples, a snapshot every iteration (~250 kB each), never read.
+v1::PredictRequest BigStream(std::mt19937& gen) {
+  auto req = RequestFor(testing::RandomScene(gen, 3), 500, 1, {SamplerKind::kDdim, 100});
+  req.set_snapshot_every(1);
+  return req;
+}
+
+TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
+  ServerOptions o;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  std::mt19937 gen(12);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  auto reader = Stub(server->port())->PredictStream(&ctx, BigStream(gen));
+  // Wait until the server has computed every iteration (100 snapshots, ~25 MB if all were kept).
+  for (int i = 0; i < 1000 && MetricValue(*server, "equidiff_samples_total") < 500; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(MetricValue(*server, "equidiff_samples_total"), 500);
+  const double held = MetricValue(*server, "equidiff_stream_buffered_bytes");
+  EXPECT_GT(held, 0);
+  EXPECT_LT(held, 6e6) << "bytes held for a client that does not read";
+  EXPECT_GT(MetricValue(*server, "equidiff_stream_snapshots_dropped_total"), 20);
+  ctx.TryCancel();
+  reader->Finish();
+  for (int i = 0; i < 200 && MetricValue(*server, "equidiff_stream_buffered_bytes") != 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(MetricValue(*server, "equidiff_stream_buffered_bytes"), 0);
+}
+
+TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
+  ServerOptions o;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  std::mt19937 gen(13);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(1500));
+  auto reader = Stub(server->port())->PredictStream(&ctx, BigStream(gen));
+  const std::string want = "equidiff_requests_total{method=\"PredictStream\",code=\"DEADLINE_EXCEEDED\"} 1";
+  for (int i = 0; i < 500 && server->metrics().Render().find(want) == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_THAT(server->metrics().Render(), HasSubstr(want));
+  EXPECT_THAT(server->metrics().Render(), ::testing::Not(HasSubstr("method=\"PredictStream\",code=\"OK\"")));
+  reader->Finish();
+}
+
+TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
+  ServerOptions o;
+  o.scheduler.compute_threads = 2;
+  o.scheduler.max_batch_rows = 4;
+  o.scheduler.max_queue_delay_ms = 0;
+  auto server = StartServer(o);
+  const int port = server->port();
+  std::mt19937 gen(14);
+  const auto req = RequestFor(testing::RandomScene(gen, 2), 100, 1, {});  // 25 waves of 200 steps each
+  std::vector<std::future<grpc::Status>> calls;
+  for (int i = 0; i < 2; ++i) {
+    calls.push_back(std::async(std::launch::async, [&] {
+      grpc::ClientContext ctx;
+      v1::PredictResponse resp;
+      return Stub(port)->Predict(&ctx, req, &resp);
+    }));
+    // The first fills one thread's batch, so the idle thread takes the second.
+    for (int k = 0; k < 500 && i == 0 && MetricValue(*server, "equidiff_active_rows") < 4; ++k)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  // Both threads busy: the gauge is their sum (one thread's 4 rows would overwrite the other's).
+  double most = 0;
+  for (int i = 0; i < 500 && most < 8; ++i) {
+    most = std::max(most, MetricValue(*server, "equidiff_active_rows"));
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  EXPECT_EQ(most, 8);
+  for (auto& c : calls) EXPECT_TRUE(c.get().ok());
+  EXPECT_EQ(MetricValue(*server, "equidiff_active_rows"), 0);
+}
+
 }  // namespace
 }  // namespace equidiff::server

@@ -165,7 +165,7 @@ void BatchRunner::AbortAll(const absl::Status& status) {
 }
 
 void BatchRunner::ReportActiveRows() {
-  metrics_->SetActiveRows(batch_.active());
+  metrics_->AddActiveRows(batch_.active() - reported_rows_);
   reported_rows_ = batch_.active();
 }
 

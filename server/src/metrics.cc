@@ -67,7 +67,13 @@ std::string Metrics::Render() const {
                   "# HELP equidiff_queue_depth Requests accepted and not yet started.\n",
                   "# TYPE equidiff_queue_depth gauge\nequidiff_queue_depth ", queue_depth_.load(), "\n",
                   "# HELP equidiff_active_rows Sample rows currently in diffusion.\n",
-                  "# TYPE equidiff_active_rows gauge\nequidiff_active_rows ", active_rows_.load(), "\n");
+                  "# TYPE equidiff_active_rows gauge\nequidiff_active_rows ", active_rows_.load(), "\n",
+                  "# HELP equidiff_stream_buffered_bytes Stream messages waiting for their clients to read them.\n",
+                  "# TYPE equidiff_stream_buffered_bytes gauge\nequidiff_stream_buffered_bytes ",
+                  stream_buffered_bytes_.load(), "\n",
+                  "# HELP equidiff_stream_snapshots_dropped_total Snapshots skipped because their client was not reading.\n",
+                  "# TYPE equidiff_stream_snapshots_dropped_total counter\nequidiff_stream_snapshots_dropped_total ",
+                  stream_snapshots_dropped_.load(), "\n");
   return out;
 }
 

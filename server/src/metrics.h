@@ -4,6 +4,7 @@
 
 #include <array>
 #include <atomic>
+#include <cstdint>
 #include <map>
 #include <mutex>
 #include <string>
@@ -34,7 +35,11 @@ class Metrics {
   void BatchStep(int rows, double seconds);
   void SamplesDone(int n) { samples_total_ += n; }
   void SetQueueDepth(int n) { queue_depth_ = n; }
-  void SetActiveRows(int n) { active_rows_ = n; }
+  // Each compute thread adds the change in its own batch's rows, so the gauge is their sum.
+  void AddActiveRows(int delta) { active_rows_ += delta; }
+  // Bytes of stream messages built and waiting for a client to read them.
+  void AddStreamBufferedBytes(int64_t delta) { stream_buffered_bytes_ += delta; }
+  void StreamSnapshotDropped() { stream_snapshots_dropped_ += 1; }
   std::string Render() const;
 
  private:
@@ -43,6 +48,8 @@ class Metrics {
   Histogram queue_seconds_, compute_seconds_, step_seconds_, batch_rows_;
   std::atomic<uint64_t> samples_total_{0}, steps_total_{0}, sample_steps_total_{0};
   std::atomic<int> queue_depth_{0}, active_rows_{0};
+  std::atomic<int64_t> stream_buffered_bytes_{0};
+  std::atomic<uint64_t> stream_snapshots_dropped_{0};
 };
 
 }  // namespace equidiff::server

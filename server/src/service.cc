@@ -18,23 +18,50 @@ namespace {
 
 std::string CodeName(const absl::Status& s) { return absl::StatusCodeToString(s.code()); }
 
+// Why gRPC cancelled a call: its deadline, or the client.
+bool DeadlinePassed(grpc::CallbackServerContext* ctx) {
+  return std::chrono::system_clock::now() + kDeadlineSlack >= ctx->deadline();
+}
+
 class PredictReactor final : public grpc::ServerUnaryReactor {
  public:
+  explicit PredictReactor(grpc::CallbackServerContext* ctx) : ctx_(ctx) {}
   void OnCancel() override {
-    if (work) work->cancelled = true;
+    if (!work) return;
+    if (DeadlinePassed(ctx_)) work->deadline_passed = true;
+    work->cancelled = true;
   }
   void OnDone() override { delete this; }
   std::shared_ptr<Work> work;
+
+ private:
+  grpc::CallbackServerContext* ctx_;
 };
 
-// Serialises writes: gRPC allows one outstanding write per stream.
+// Serialises writes (gRPC allows one outstanding write per stream) and bounds what a slow or
+// absent reader costs: snapshots wait behind the message being written only while they hold
+// under kMaxPendingSnapshotBytes; later ones are skipped until the client catches up. The
+// final result always goes.
+// The call is counted when it ends, by what the client got: a stream nobody read to the end
+// is DEADLINE_EXCEEDED or CANCELLED, not OK.
 class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
+  static constexpr int64_t kMaxPendingSnapshotBytes = 4 << 20;
+  StreamReactor(grpc::CallbackServerContext* ctx, Metrics* metrics) : ctx_(ctx), metrics_(metrics) {}
+  // False when the client is too far behind for another snapshot (it is then skipped).
+  bool WantsSnapshot() {
+    std::lock_guard<std::mutex> l(mu_);
+    if (broken_ || pending_snapshot_bytes_ < kMaxPendingSnapshotBytes) return !broken_;
+    metrics_->StreamSnapshotDropped();
+    return false;
+  }
   void Push(const v1::PredictStreamResponse& msg) {
     grpc::ByteBuffer bytes = EncodeReply(msg);
     std::lock_guard<std::mutex> l(mu_);
     if (broken_) return;
-    pending_.push_back(std::move(bytes));
+    if (msg.has_snapshot()) pending_snapshot_bytes_ += bytes.Length();
+    Buffered(static_cast<int64_t>(bytes.Length()));
+    pending_.push_back({std::move(bytes), msg.has_snapshot()});
     if (!writing_) Next();
   }
   void Close(const grpc::Status& s) {
@@ -46,23 +73,48 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::mutex> l(mu_);
     writing_ = false;
+    Buffered(-static_cast<int64_t>(current_.Length()));
+    current_.Clear();
     if (!ok) {  // the client went away: stop writing, let the scheduler drop the rows
       broken_ = true;
+      for (const auto& m : pending_) Buffered(-static_cast<int64_t>(m.bytes.Length()));
       pending_.clear();
+      pending_snapshot_bytes_ = 0;
       if (work) work->cancelled = true;
     }
     Next();
   }
   void OnCancel() override {
-    if (work) work->cancelled = true;
+    std::lock_guard<std::mutex> l(mu_);
+    cancelled_ = true;
+    deadline_ = DeadlinePassed(ctx_);
+    if (!work) return;
+    if (deadline_) work->deadline_passed = true;
+    work->cancelled = true;
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    const std::string code = !cancelled_ ? absl::StatusCodeToString(static_cast<absl::StatusCode>(finish_.error_code()))
+                             : deadline_ ? "DEADLINE_EXCEEDED"
+                                         : "CANCELLED";
+    metrics_->RequestFinished(code, "PredictStream");
+    metrics_->AddStreamBufferedBytes(-buffered_);
+    delete this;
+  }
   std::shared_ptr<Work> work;
 
  private:
+  struct Message {
+    grpc::ByteBuffer bytes;
+    bool snapshot;
+  };
+  void Buffered(int64_t delta) {  // mu_ held
+    buffered_ += delta;
+    metrics_->AddStreamBufferedBytes(delta);
+  }
   void Next() {  // mu_ held
     if (!pending_.empty()) {
-      current_ = std::move(pending_.front());
+      current_ = std::move(pending_.front().bytes);
+      if (pending_.front().snapshot) pending_snapshot_bytes_ -= current_.Length();
       pending_.pop_front();
       writing_ = true;
       StartWrite(&current_);
@@ -71,10 +123,14 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
       Finish(finish_);
     }
   }
+  grpc::CallbackServerContext* ctx_;
+  Metrics* metrics_;
   std::mutex mu_;
-  std::deque<grpc::ByteBuffer> pending_;
+  std::deque<Message> pending_;
   grpc::ByteBuffer current_;
-  bool writing_ = false, closing_ = false, finished_ = false, broken_ = false;
+  int64_t pending_snapshot_bytes_ = 0;
+  int64_t buffered_ = 0;  // this stream's part of equidiff_stream_buffered_bytes
+  bool writing_ = false, closing_ = false, finished_ = false, broken_ = false, cancelled_ = false, deadline_ = false;
   grpc::Status finish_;
 };
 
@@ -101,7 +157,7 @@ absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackSe
 
 grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
                                                    grpc::ByteBuffer* response) {
-  auto* reactor = new PredictReactor();
+  auto* reactor = new PredictReactor(ctx);
   auto work = MakeWork(ctx, *request);
   if (!work.ok()) {
     metrics_->RequestFinished(CodeName(work.status()), "Predict");
@@ -133,16 +189,16 @@ grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* 
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* EquiDiffService::PredictStream(grpc::CallbackServerContext* ctx,
                                                                            const grpc::ByteBuffer* request) {
-  auto* reactor = new StreamReactor();
+  auto* reactor = new StreamReactor(ctx, metrics_);  // counts the call when it ends
   auto work = MakeWork(ctx, *request);
   if (!work.ok()) {
-    metrics_->RequestFinished(CodeName(work.status()), "PredictStream");
     reactor->Close(ToGrpc(work.status()));
     return reactor;
   }
   reactor->work = *work;
   const double dt = engine_.config().dt;
   (*work)->on_snapshot = [reactor](const Work& w, int iteration, int next_k, const Work::States& states) {
+    if (!reactor->WantsSnapshot()) return;
     v1::PredictStreamResponse msg;
     BuildSnapshot(w, iteration, next_k, states, msg.mutable_snapshot());
     reactor->Push(msg);
@@ -154,12 +210,10 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* EquiDiffService::PredictStream(grpc:
       status = BuildResponse(w, dt, info_.model_version, msg.mutable_result());
       if (status.ok()) reactor->Push(msg);
     }
-    metrics_->RequestFinished(CodeName(status), "PredictStream");
     reactor->Close(ToGrpc(status));
   };
   if (auto s = scheduler_->Submit(*work); !s.ok()) {
     (*work)->on_done = nullptr;
-    metrics_->RequestFinished(CodeName(s), "PredictStream");
     reactor->Close(ToGrpc(s));
   }
   return reactor;

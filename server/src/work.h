@@ -21,6 +21,7 @@ struct Work {
   PreparedRequest request;
   std::optional<Clock::time_point> deadline;  // on the scheduler's clock
   std::atomic<bool> cancelled{false};
+  std::atomic<bool> deadline_passed{false};  // gRPC cancelled the call because its deadline passed
   Clock::time_point accepted;  // set by Scheduler::Submit
 
   // Called on a scheduler thread. on_snapshot (optional) after every request.snapshot_every
@@ -54,7 +55,8 @@ struct Work {
 inline constexpr auto kDeadlineSlack = std::chrono::milliseconds(20);
 
 inline bool Expired(const Work& w, Clock::time_point now) {
-  return w.deadline && (now > *w.deadline || (w.cancelled && now > *w.deadline - kDeadlineSlack));
+  return w.deadline_passed ||
+         (w.deadline && (now > *w.deadline || (w.cancelled && now > *w.deadline - kDeadlineSlack)));
 }
 
 }  // namespace equidiff::server
