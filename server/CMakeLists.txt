@@ -14,7 +14,7 @@ add_library(equidiff_server_lib
   src/request_parser.cc src/response_builder.cc src/service.cc src/inference_server.cc
   src/listen_address.cc src/connection_acceptor.cc src/http_endpoint.cc src/tls_options.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_scheduler equidiff_proto gRPC::grpc++ gRPC::grpc++_reflection
-                      spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::HTTPLIB)
+                      spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
 
 add_executable(equidiff_server src/main.cc)

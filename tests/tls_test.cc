@@ -130,6 +130,11 @@ TEST_F(TlsTest, BadTlsFilesStopStartUpNamingTheFlag) {
   s = InferenceServer::Start(weights, o);
   ASSERT_FALSE(s.ok());
   EXPECT_THAT(std::string(s.status().message()), HasSubstr("--ssl_client_ca needs --ssl_cert and --ssl_key"));
+  o.tls = {File("server.pem"), File("client.key"), ""};  // a key, but another certificate's
+  s = InferenceServer::Start(weights, o);
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(std::string(s.status().message()),
+              HasSubstr("--ssl_key " + File("client.key") + " is not the private key of --ssl_cert"));
   o.tls = {File("server.ext"), File("server.key"), ""};  // exists, is not PEM
   s = InferenceServer::Start(weights, o);
   ASSERT_FALSE(s.ok());

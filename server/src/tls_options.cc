@@ -1,5 +1,9 @@
 #include "tls_options.h"
 
+#include <openssl/err.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
+
 #include <fstream>
 #include <sstream>
 
@@ -7,6 +11,33 @@
 #include "grpcpp/security/server_credentials.h"
 
 namespace equidiff::server {
+namespace {
+
+// gRPC takes any key and certificate and fails only at each handshake, with the server
+// already reporting SERVING; a key that does not belong to the certificate is caught here.
+absl::Status CheckKeyMatchesCertificate(const std::string& cert_pem, const std::string& key_pem,
+                                        const TlsOptions& tls) {
+  BIO* cert_bio = BIO_new_mem_buf(cert_pem.data(), static_cast<int>(cert_pem.size()));
+  BIO* key_bio = BIO_new_mem_buf(key_pem.data(), static_cast<int>(key_pem.size()));
+  X509* cert = PEM_read_bio_X509(cert_bio, nullptr, nullptr, nullptr);
+  EVP_PKEY* key = PEM_read_bio_PrivateKey(key_bio, nullptr, nullptr, nullptr);
+  absl::Status status;
+  if (cert == nullptr)
+    status = absl::InvalidArgumentError(absl::StrCat("--ssl_cert ", tls.cert_file, ": no readable PEM certificate"));
+  else if (key == nullptr)
+    status = absl::InvalidArgumentError(absl::StrCat("--ssl_key ", tls.key_file, ": no readable PEM private key"));
+  else if (X509_check_private_key(cert, key) != 1)
+    status = absl::InvalidArgumentError(
+        absl::StrCat("--ssl_key ", tls.key_file, " is not the private key of --ssl_cert ", tls.cert_file));
+  ERR_clear_error();
+  EVP_PKEY_free(key);
+  X509_free(cert);
+  BIO_free(key_bio);
+  BIO_free(cert_bio);
+  return status;
+}
+
+}  // namespace
 
 absl::StatusOr<std::string> ReadPemFile(const std::string& path, const std::string& flag) {
   std::ifstream in(path, std::ios::binary);
@@ -31,6 +62,7 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(c
   if (!cert.ok()) return cert.status();
   auto key = ReadPemFile(tls.key_file, "--ssl_key");
   if (!key.ok()) return key.status();
+  if (auto s = CheckKeyMatchesCertificate(*cert, *key, tls); !s.ok()) return s;
   grpc::SslServerCredentialsOptions o(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
   o.pem_key_cert_pairs.push_back({*key, *cert});
   if (!tls.client_ca_file.empty()) {
