@@ -167,9 +167,9 @@ function(equidiff_help_test target flags)
     COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
 endfunction()
 equidiff_help_test(equidiff_server
-  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level")
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca")
 equidiff_help_test(equidiff_client
-  "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out")
+  "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
 equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name")
 equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride")
 
