@@ -511,6 +511,7 @@ v1::PredictRequest BigStream(std::mt19937& gen) {
 TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
   ServerOptions o;
   o.limits.max_samples = 1000;
+  o.scheduler.max_batch_rows = 512;  // a stream runs in one batch
   auto server = StartServer(o);
   std::mt19937 gen(12);
   grpc::ClientContext ctx;
@@ -534,6 +535,7 @@ TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
 TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
   ServerOptions o;
   o.limits.max_samples = 1000;
+  o.scheduler.max_batch_rows = 512;
   auto server = StartServer(o);
   std::mt19937 gen(13);
   grpc::ClientContext ctx;
@@ -550,32 +552,85 @@ TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
 TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
   ServerOptions o;
   o.scheduler.compute_threads = 2;
-  o.scheduler.max_batch_rows = 4;
+  o.scheduler.max_batch_rows = 64;
   o.scheduler.max_queue_delay_ms = 0;
+  o.limits.max_samples = 1000;
   auto server = StartServer(o);
   const int port = server->port();
   std::mt19937 gen(14);
-  const auto req = RequestFor(testing::RandomScene(gen, 2), 100, 1, {});  // 25 waves of 200 steps each
-  std::vector<std::future<grpc::Status>> calls;
-  for (int i = 0; i < 2; ++i) {
-    calls.push_back(std::async(std::launch::async, [&] {
-      grpc::ClientContext ctx;
-      v1::PredictResponse resp;
-      return Stub(port)->Predict(&ctx, req, &resp);
-    }));
-    // The first fills one thread's batch, so the idle thread takes the second.
-    for (int k = 0; k < 500 && i == 0 && MetricValue(*server, "equidiff_active_rows") < 4; ++k)
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
-  // Both threads busy: the gauge is their sum (one thread's 4 rows would overwrite the other's).
-  double most = 0;
-  for (int i = 0; i < 500 && most < 8; ++i) {
-    most = std::max(most, MetricValue(*server, "equidiff_active_rows"));
+  grpc::ClientContext first_ctx;
+  auto first = std::async(std::launch::async, [&] {  // 10 waves of 64 DDPM rows: one thread busy
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&first_ctx, RequestFor(testing::RandomScene(gen, 2), 640, 1, {}), &resp);
+  });
+  for (int k = 0; k < 1000 && MetricValue(*server, "equidiff_active_rows") < 64; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  auto second = std::async(std::launch::async, [&] {  // the idle thread takes this one
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 64, 2, {}), &resp);
+  });
+  // Both threads busy: the gauge is their sum (one thread's 64 rows would overwrite the other's).
+  double most = 0;
+  for (int i = 0; i < 1000 && most < 128; ++i) {
+    most = std::max(most, MetricValue(*server, "equidiff_active_rows"));
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
-  EXPECT_EQ(most, 8);
-  for (auto& c : calls) EXPECT_TRUE(c.get().ok());
+  EXPECT_EQ(most, 128);
+  EXPECT_TRUE(second.get().ok());
+  first_ctx.TryCancel();
+  EXPECT_EQ(first.get().error_code(), grpc::StatusCode::CANCELLED);
+  for (int i = 0; i < 500 && MetricValue(*server, "equidiff_active_rows") != 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   EXPECT_EQ(MetricValue(*server, "equidiff_active_rows"), 0);
+}
+
+// Snapshots (issue 12, row 10): every snapshot holds every sample, even when the stream
+// shares a busy batch; a stream larger than a batch is refused, naming the limit.
+TEST(ServerStreamTest, EverySnapshotHoldsEverySampleBesideABusyRequest) {
+  ServerOptions o;
+  o.scheduler.max_batch_rows = 8;
+  o.limits.max_samples = 1000;
+  auto server = StartServer(o);
+  const int port = server->port();
+  std::mt19937 gen(15);
+  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // keeps all 8 rows busy
+  auto big = std::async(std::launch::async, [&] {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, huge, &resp);
+  });
+  for (int i = 0; i < 500 && MetricValue(*server, "equidiff_active_rows") < 8; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  const Scene s = testing::RandomScene(gen, 3);
+  auto req = RequestFor(s, 6, 3, {SamplerKind::kDdim, 50});
+  req.set_snapshot_every(5);
+  grpc::ClientContext ctx;
+  auto reader = Stub(port)->PredictStream(&ctx, req);
+  v1::PredictStreamResponse msg;
+  int snapshots = 0;
+  bool got_result = false;
+  while (reader->Read(&msg)) {
+    if (msg.has_snapshot()) {
+      ++snapshots;
+      EXPECT_EQ(msg.snapshot().targets(0).samples_size(), 6) << "iteration " << msg.snapshot().iteration();
+    } else {
+      got_result = true;
+      ExpectSame(msg.result().targets(0), Offline(server->engine(), s, 6, 3, {SamplerKind::kDdim, 50}));
+    }
+  }
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_TRUE(got_result);
+  EXPECT_EQ(snapshots, 9);
+  grpc::ClientContext too_big;
+  auto big_stream = Stub(port)->PredictStream(&too_big, RequestFor(s, 9, 3, {SamplerKind::kDdim, 50}));
+  while (big_stream->Read(&msg)) {
+  }
+  const grpc::Status st = big_stream->Finish();
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(st.error_message(), HasSubstr("--max_batch_rows=8"));
+  server->Shutdown(std::chrono::milliseconds(0));
+  big.get();
 }
 
 }  // namespace

@@ -71,7 +71,22 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   active_.push_back(std::move(w));
 }
 
+void BatchRunner::AddRow(Work& w) {
+  const int r = w.next_row++;
+  const int target = r / w.request.samples, sample = r % w.request.samples;
+  RowSpec spec{&w.contexts[target], &w.schedule, w.request.seed + static_cast<uint64_t>(target),
+               static_cast<uint64_t>(sample), &w.noise_frames[target], static_cast<uint64_t>(r)};
+  w.slots[r] = batch_.Add(spec);
+  ++w.rows_running;
+}
+
 void BatchRunner::FillRows() {
+  // Streams first, all rows at once: free rows are kept for a waiting stream until it fits.
+  for (auto& w : active_) {
+    if (!w->streams() || w->next_row > 0) continue;
+    if (free_rows() < w->total_rows()) return ReportActiveRows();
+    while (w->rows_waiting() > 0) AddRow(*w);
+  }
   while (!batch_.full()) {
     Work* next = nullptr;
     for (auto& w : active_)
@@ -79,12 +94,7 @@ void BatchRunner::FillRows() {
                                                   std::pair(next->rows_running, next->rows_done)))
         next = w.get();
     if (!next) break;
-    const int r = next->next_row++;
-    const int target = r / next->request.samples, sample = r % next->request.samples;
-    RowSpec spec{&next->contexts[target], &next->schedule, next->request.seed + static_cast<uint64_t>(target),
-                 static_cast<uint64_t>(sample), &next->noise_frames[target], static_cast<uint64_t>(r)};
-    next->slots[r] = batch_.Add(spec);
-    ++next->rows_running;
+    AddRow(*next);
   }
   ReportActiveRows();
 }

@@ -29,6 +29,7 @@ class BatchRunner {
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
+  int free_rows() const { return batch_.capacity() - batch_.active(); }
   // How many more requests may start now: one per free row, and no more requests than rows
   // (each admitted request holds at least one row once its turn comes).
   int openings() const {
@@ -41,7 +42,8 @@ class BatchRunner {
   void Start(std::shared_ptr<Work> work);
   // Gives free rows to admitted requests with rows waiting, fairly: each free row goes to the
   // request with the fewest rows in the batch (then the fewest finished, then the earliest
-  // admitted), so a small request starts at once beside a huge one instead of after it.
+  // admitted), so a small request starts at once beside a huge one instead of after it. A
+  // stream's rows go in together (Work::streams), before anyone else's.
   void FillRows();
   // One diffusion step, then harvest, snapshots and retirement.
   void Step();
@@ -50,6 +52,7 @@ class BatchRunner {
 
  private:
   void Finish(Work& work, const absl::Status& status);
+  void AddRow(Work& work);  // its next waiting row
   void Harvest();
   void SendSnapshot(Work& work);
   void Retire();

@@ -33,6 +33,11 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
     return absl::ResourceExhaustedError(absl::StrCat("request has ", work->total_rows(), " sample rows (", r.targets.size(),
                                                      " targets x ", r.samples, " samples), more than --max_request_rows=",
                                                      options_.max_request_rows));
+  if (work->streams() && work->total_rows() > options_.max_batch_rows)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "PredictStream runs all of its ", work->total_rows(), " sample rows in one batch so that every snapshot holds "
+        "every sample, and a batch has --max_batch_rows=", options_.max_batch_rows,
+        " rows: ask for fewer targets or samples, or use Predict"));
   auto schedule = engine_.MakeSchedule(r.sampler);
   if (!schedule.ok()) return schedule.status();
   work->schedule = std::move(*schedule);

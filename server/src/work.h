@@ -45,6 +45,9 @@ struct Work {
 
   int total_rows() const { return static_cast<int>(request.targets.size()) * request.samples; }
   int rows_waiting() const { return total_rows() - next_row; }
+  // A streamed request's rows run together (all in one batch), so each snapshot is of every
+  // sample at the same iteration.
+  bool streams() const { return static_cast<bool>(on_snapshot); }
   // What the request costs to run: rows x its sampler's iterations (schedule set at Submit).
   int64_t row_steps() const { return static_cast<int64_t>(total_rows()) * schedule.iterations(); }
 };
