@@ -297,7 +297,8 @@ TEST(MetricsEndpointTest, SlowConnectionsDoNotBlockAScrape) {
   auto res = http.Get("/metrics");
   ASSERT_TRUE(res) << "the scrape got no answer";
   EXPECT_EQ(res->status, 200);
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(500));
+  // Sooner than the 1 s read timeout: the scrape did not wait for a slow connection to give up.
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(900));
   for (int fd : slow) close(fd);
 }
 

@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstring>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
@@ -31,8 +32,27 @@ absl::StatusOr<HostPort> ParseHostPort(const std::string& address, const std::st
   return out;
 }
 
+namespace {
+
+absl::StatusOr<int> BindOne(const HostPort& address, const std::string& where);
+
+}  // namespace
+
+// "0.0.0.0" means every interface; as gRPC's own listener did, that includes IPv6 (one
+// dual-stack socket on "::") where the kernel has IPv6, and plain IPv4 where it has not.
 absl::StatusOr<int> BindListener(const HostPort& address, const std::string& flag) {
   const std::string where = absl::StrCat(flag, " ", address.host, ":", address.port);
+  if (address.host == "0.0.0.0") {
+    auto dual = BindOne({"::", address.port}, where);
+    // A taken port is an answer; no IPv6 in this kernel is not: then IPv4 alone.
+    if (dual.ok() || absl::StrContains(dual.status().message(), "in use")) return dual;
+  }
+  return BindOne(address, where);
+}
+
+namespace {
+
+absl::StatusOr<int> BindOne(const HostPort& address, const std::string& where) {
   addrinfo hints{};
   hints.ai_family = AF_UNSPEC;
   hints.ai_socktype = SOCK_STREAM;
@@ -51,8 +71,9 @@ absl::StatusOr<int> BindListener(const HostPort& address, const std::string& fla
     }
     // SO_REUSEADDR lets a restarted server bind while old connections sit in TIME_WAIT; it
     // does not let two listeners share the port. SO_REUSEPORT would, so it stays off.
-    const int yes = 1;
+    const int yes = 1, no = 0;
     setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+    if (ai->ai_family == AF_INET6) setsockopt(fd, IPPROTO_IPV6, IPV6_V6ONLY, &no, sizeof(no));
     if (bind(fd, ai->ai_addr, ai->ai_addrlen) != 0 || listen(fd, SOMAXCONN) != 0) {
       last_error = std::strerror(errno);
       close(fd);
@@ -63,6 +84,8 @@ absl::StatusOr<int> BindListener(const HostPort& address, const std::string& fla
   if (fd < 0) return absl::UnavailableError(absl::StrCat(where, ": cannot listen: ", last_error));
   return fd;
 }
+
+}  // namespace
 
 int BoundPort(int fd) {
   sockaddr_storage addr{};
