@@ -20,6 +20,13 @@ BatchRunner::BatchRunner(const Engine& engine, int max_rows, int step_threads, M
       finish_(std::move(finish)),
       batch_(engine.params(), max_rows, step_threads) {}
 
+int BatchRunner::room() const {
+  const int share = batch_.capacity() / (static_cast<int>(active_.size()) + 1);
+  int room = free_rows();
+  for (const auto& w : active_) room -= std::min(w->rows_waiting(), share);
+  return room;
+}
+
 void BatchRunner::Finish(Work& work, const absl::Status& status) {
   for (int& slot : work.slots)
     if (slot >= 0) {

@@ -30,11 +30,13 @@ class BatchRunner {
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
   int free_rows() const { return batch_.capacity() - batch_.active(); }
-  // How many more requests may start now: one per free row, and no more requests than rows
-  // (each admitted request holds at least one row once its turn comes).
-  int openings() const {
-    return std::min(batch_.capacity() - batch_.active(), batch_.capacity() - static_cast<int>(active_.size()));
-  }
+  // Rows a newly started request could have: free rows less what the started requests are
+  // still waiting for, each counted only up to the share a newcomer would get (capacity /
+  // (started + 1)). So requests that fit start whole, first come first served, while a
+  // request bigger than its share cannot keep everyone else out.
+  int room() const;
+  // How many more requests may start: no more requests than rows.
+  int max_new_requests() const { return batch_.capacity() - static_cast<int>(active_.size()); }
 
   // A request taken from the queue: rejected if it expired or was cancelled there or can no
   // longer finish in time (its iterations at the measured step time), otherwise encoded and

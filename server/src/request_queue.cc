@@ -37,9 +37,10 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeDropped(Clock::time_point n
   return out;
 }
 
-std::vector<std::shared_ptr<Work>> RequestQueue::TakeFront(int count) {
+std::vector<std::shared_ptr<Work>> RequestQueue::TakeForRoom(int room, int max_count) {
   std::vector<std::shared_ptr<Work>> out;
-  while (!queue_.empty() && static_cast<int>(out.size()) < count) {
+  while (!queue_.empty() && room > 0 && static_cast<int>(out.size()) < max_count) {
+    room -= queue_.front()->total_rows();
     work_ -= queue_.front()->row_steps();
     out.push_back(std::move(queue_.front()));
     queue_.pop_front();

@@ -27,8 +27,9 @@ class RequestQueue {
 
   // Removes the cancelled and expired requests (they leave at once, not when their turn comes).
   std::vector<std::shared_ptr<Work>> TakeDropped(Clock::time_point now);
-  // Removes up to `count` requests in arrival order.
-  std::vector<std::shared_ptr<Work>> TakeFront(int count);
+  // Removes requests in arrival order while `room` rows are left (each takes its rows from
+  // it), at most `max_count` of them.
+  std::vector<std::shared_ptr<Work>> TakeForRoom(int room, int max_count);
   std::vector<std::shared_ptr<Work>> TakeAll();
 
  private:

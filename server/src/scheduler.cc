@@ -111,9 +111,7 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
     in.fresh = queue_.TakeAll();
   } else {
     in.fresh = queue_.TakeDropped(clock_.Now());
-    // Rows are shared fairly between started requests (FillRows), so a new request starts as
-    // soon as a row is free, not when an earlier one has started all of its rows.
-    for (auto& w : queue_.TakeFront(runner.openings())) in.fresh.push_back(std::move(w));
+    for (auto& w : queue_.TakeForRoom(runner.room(), runner.max_new_requests())) in.fresh.push_back(std::move(w));
   }
   metrics_->SetQueueDepth(queue_.size());
   return in;
