@@ -457,7 +457,8 @@ TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
   v1::PredictResponse resp;
-  auto st = Stub(port)->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 100, 1, {}), &resp);
+  // 400 rows in 4-row waves: 100 x 200 iterations, far more than 100 ms at any step rate here.
+  auto st = Stub(port)->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 400, 1, {}), &resp);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
   EXPECT_THAT(st.error_message(), HasSubstr("cannot finish before the deadline: estimated"));
   server->Shutdown(std::chrono::milliseconds(0));

@@ -1,5 +1,7 @@
 #include "batch_runner.h"
 
+#include <limits>
+
 #include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
 
@@ -10,13 +12,13 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 
 }  // namespace
 
-BatchRunner::BatchRunner(const Engine& engine, int max_rows, int step_threads, Metrics* metrics,
-                         const TimeSource& clock, StepRate* rate, std::atomic<int64_t>* active_work, FinishFn finish)
+BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
+                         const TimeSource& clock, StepRate* rate, FinishFn finish)
     : engine_(engine),
       metrics_(metrics),
       clock_(clock),
+      index_(index),
       rate_(rate),
-      active_work_(active_work),
       finish_(std::move(finish)),
       batch_(engine.params(), max_rows, step_threads) {}
 
@@ -34,10 +36,7 @@ void BatchRunner::Finish(Work& work, const absl::Status& status) {
       slot = -1;
     }
   const auto now = clock_.Now();
-  if (work.diffusion_start != Clock::time_point{}) {
-    work.diffusion_ms = Ms(now - work.diffusion_start);
-    *active_work_ -= work.row_steps() - work.row_steps_done;
-  }
+  if (work.diffusion_start != Clock::time_point{}) work.diffusion_ms = Ms(now - work.diffusion_start);
   work.total_ms = Ms(now - work.accepted);
   if (status.ok()) {
     metrics_->SamplesDone(work.total_rows());
@@ -74,7 +73,6 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   w->slots.assign(w->total_rows(), -1);
   w->context_ms = Ms(clock_.Now() - t0);
   w->diffusion_start = clock_.Now();
-  *active_work_ += w->row_steps();
   active_.push_back(std::move(w));
 }
 
@@ -113,12 +111,11 @@ void BatchRunner::Step() {
   const double seconds = std::chrono::duration<double>(clock_.Now() - t0).count();
   metrics_->BatchStep(rows, seconds);
   rate_->Observe(rows, seconds);
-  for (auto& w : active_) w->row_steps_done += w->rows_running;
-  *active_work_ -= rows;
   spdlog::trace("step: {} rows, {} requests", rows, active_.size());
   Harvest();
   Retire();
   ReportActiveRows();
+  ReportStepsUntilFree();
 }
 
 void BatchRunner::Harvest() {
@@ -179,6 +176,18 @@ void BatchRunner::AbortAll(const absl::Status& status) {
   for (auto& w : active_) Finish(*w, status);
   active_.clear();
   ReportActiveRows();
+}
+
+// For admission's estimates: how long a newcomer waits for a row of this batch.
+void BatchRunner::ReportStepsUntilFree() {
+  int steps = 0;
+  if (batch_.full()) {
+    steps = std::numeric_limits<int>::max();
+    for (const auto& w : active_)
+      for (int slot : w->slots)
+        if (slot >= 0) steps = std::min(steps, w->schedule.iterations() - batch_.iteration(slot));
+  }
+  rate_->SetStepsUntilFree(index_, steps);
 }
 
 void BatchRunner::ReportActiveRows() {

@@ -22,10 +22,9 @@ class BatchRunner {
  public:
   // `finish` reports a request's end (after its rows have left the batch).
   using FinishFn = std::function<void(Work&, const absl::Status&)>;
-  // Reports every step to `rate`, and keeps `active_work` (row-steps admitted and not yet
-  // run, shared by every runner) up to date.
-  BatchRunner(const Engine& engine, int max_rows, int step_threads, Metrics* metrics, const TimeSource& clock,
-              StepRate* rate, std::atomic<int64_t>* active_work, FinishFn finish);
+  // Reports every step to `rate` (shared by every runner: admission's estimates).
+  BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
+              const TimeSource& clock, StepRate* rate, FinishFn finish);
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
@@ -59,12 +58,13 @@ class BatchRunner {
   void SendSnapshot(Work& work);
   void Retire();
   void ReportActiveRows();
+  void ReportStepsUntilFree();
 
   const Engine& engine_;
   Metrics* metrics_;
   const TimeSource& clock_;
+  const int index_;  // of this compute thread
   StepRate* rate_;
-  std::atomic<int64_t>* active_work_;
   FinishFn finish_;
   DiffusionBatch batch_;
   std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished

@@ -13,6 +13,7 @@ Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* me
       options_(options),
       metrics_(metrics),
       clock_(options.clock ? *options.clock : SteadyTime()),
+      rate_(options.compute_threads),
       queue_(options.max_queue_size, options.max_queue_work) {
   for (int i = 0; i < std::max(1, options_.compute_threads); ++i) threads_.emplace_back([this, i] { Loop(i); });
 }
@@ -45,7 +46,7 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
     absl::MutexLock l(&mu_);
     if (!accepting_) return absl::UnavailableError("server is shutting down");
     work->accepted = clock_.Now();
-    if (auto s = CheckDeadline(*work, queue_.work() + active_work_.load()); !s.ok()) return s;
+    if (auto s = CheckDeadline(*work, queue_.work()); !s.ok()) return s;
     if (auto s = queue_.Push(std::move(work)); !s.ok()) return s;
     ++in_flight_;
     metrics_->SetQueueDepth(queue_.size());
@@ -54,19 +55,22 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
   return absl::OkStatus();
 }
 
-// Time to finish = the work ahead and its own at the measured rate of every compute thread,
-// and never less than its own iterations at the measured step time.
+// Time to finish = time to start (until the soonest batch has a free row, then the queued work
+// ahead of it at the measured rate of every compute thread) + its own diffusion (its iterations
+// at the measured step time, once per batch-full of its rows).
 absl::Status Scheduler::CheckDeadline(const Work& w, int64_t ahead) const {
   if (!options_.reject_late || !w.deadline || !rate_.known()) return absl::OkStatus();
   const double rate = rate_.row_steps_per_second() * std::max(1, options_.compute_threads);
-  const double own_s = w.schedule.iterations() * rate_.step_seconds();
-  const double estimate_s = std::max(own_s, static_cast<double>(ahead + w.row_steps()) / rate);
+  const int waves = (w.total_rows() + options_.max_batch_rows - 1) / options_.max_batch_rows;
+  const double own_s = waves * w.schedule.iterations() * rate_.step_seconds();
+  const double wait_s = rate_.seconds_until_free();
+  const double estimate_s = wait_s + static_cast<double>(ahead) / rate + own_s;
   const double left_s = std::chrono::duration<double>(*w.deadline - clock_.Now()).count();
   if (estimate_s <= left_s) return absl::OkStatus();
   return absl::DeadlineExceededError(absl::StrFormat(
-      "cannot finish before the deadline: estimated %.0f ms (%d row-steps ahead + %d of its own at %.0f row-steps/s, "
-      "%d iterations at %.2f ms/step), deadline in %.0f ms",
-      estimate_s * 1e3, ahead, w.row_steps(), rate, w.schedule.iterations(), rate_.step_seconds() * 1e3, left_s * 1e3));
+      "cannot finish before the deadline: estimated %.0f ms (%.0f ms until a batch row frees, %d queued row-steps "
+      "ahead at %.0f row-steps/s, then %d x %d iterations at %.2f ms/step), deadline in %.0f ms",
+      estimate_s * 1e3, wait_s * 1e3, ahead, rate, waves, w.schedule.iterations(), rate_.step_seconds() * 1e3, left_s * 1e3));
 }
 
 int Scheduler::queue_depth() const {
@@ -118,7 +122,7 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
 }
 
 void Scheduler::Loop(int thread_index) {
-  BatchRunner runner(engine_, options_.max_batch_rows, options_.step_threads, metrics_, clock_, &rate_, &active_work_,
+  BatchRunner runner(engine_, thread_index, options_.max_batch_rows, options_.step_threads, metrics_, clock_, &rate_,
                      [this](Work& w, const absl::Status& s) { Finish(w, s); });
   while (true) {
     Intake in = TakeRequests(runner);

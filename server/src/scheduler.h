@@ -72,7 +72,6 @@ class Scheduler {
   Metrics* metrics_;
   const TimeSource& clock_;
   StepRate rate_;
-  std::atomic<int64_t> active_work_{0};  // row-steps admitted to batches and not yet run
   mutable absl::Mutex mu_;
   absl::CondVar work_cv_;  // a request arrived, or stop_
   absl::CondVar idle_cv_;  // in_flight_ reached 0

@@ -26,4 +26,14 @@ double StepRate::row_steps_per_second() const {
   return rate_;
 }
 
+void StepRate::SetStepsUntilFree(int thread, int steps) {
+  absl::MutexLock l(&mu_);
+  steps_until_free_[thread] = steps;
+}
+
+double StepRate::seconds_until_free() const {
+  absl::MutexLock l(&mu_);
+  return *std::min_element(steps_until_free_.begin(), steps_until_free_.end()) * step_seconds_;
+}
+
 }  // namespace equidiff::server

@@ -3,6 +3,9 @@
 // Thread-safe (every compute thread reports to it).
 #pragma once
 
+#include <algorithm>
+#include <vector>
+
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 
@@ -10,12 +13,17 @@ namespace equidiff::server {
 
 class StepRate {
  public:
+  explicit StepRate(int threads) : steps_until_free_(std::max(1, threads), 0) {}
   // A step of `rows` rows that took `seconds`.
   void Observe(int rows, double seconds);
   // False until enough steps were seen to estimate anything.
   bool known() const;
   double step_seconds() const;          // one step of a typical batch
   double row_steps_per_second() const;  // per compute thread
+  // Compute thread `thread` is full and its first rows finish in `steps` steps (0: it has room).
+  void SetStepsUntilFree(int thread, int steps);
+  // The soonest any compute thread has a free row, in seconds.
+  double seconds_until_free() const;
 
  private:
   static constexpr int kWarmup = 5;       // steps before the estimates are used
@@ -24,6 +32,7 @@ class StepRate {
   int steps_ ABSL_GUARDED_BY(mu_) = 0;
   double step_seconds_ ABSL_GUARDED_BY(mu_) = 0;
   double rate_ ABSL_GUARDED_BY(mu_) = 0;
+  std::vector<int> steps_until_free_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace equidiff::server

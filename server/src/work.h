@@ -39,7 +39,6 @@ struct Work {
   int next_row = 0;        // rows below this have been admitted
   int rows_done = 0;
   int rows_running = 0;    // rows in the batch now
-  int64_t row_steps_done = 0;
   double queue_ms = 0, context_ms = 0, diffusion_ms = 0, total_ms = 0;
   Clock::time_point diffusion_start;
 
