@@ -1,5 +1,6 @@
 #include "service.h"
 
+#include <algorithm>
 #include <deque>
 #include <mutex>
 
@@ -18,9 +19,14 @@ namespace {
 
 std::string CodeName(const absl::Status& s) { return absl::StatusCodeToString(s.code()); }
 
-// Why gRPC cancelled a call: its deadline, or the client.
-bool DeadlinePassed(grpc::CallbackServerContext* ctx) {
-  return std::chrono::system_clock::now() + kDeadlineSlack >= ctx->deadline();
+// Why gRPC cancelled a call: its deadline, or the client. The client's timer fires at its own
+// deadline, which is earlier than ours by the time the call took to arrive (tens of ms on a
+// loaded host), so a cancel within the last tenth of the call's timeout (20 ms .. 1 s) counts
+// as the deadline.
+bool DeadlinePassed(grpc::CallbackServerContext* ctx, std::chrono::system_clock::time_point accepted) {
+  const auto timeout = ctx->deadline() - accepted;
+  const auto slack = std::clamp<std::chrono::system_clock::duration>(timeout / 10, kDeadlineSlack, std::chrono::seconds(1));
+  return std::chrono::system_clock::now() + slack >= ctx->deadline();
 }
 
 class PredictReactor final : public grpc::ServerUnaryReactor {
@@ -28,7 +34,7 @@ class PredictReactor final : public grpc::ServerUnaryReactor {
   explicit PredictReactor(grpc::CallbackServerContext* ctx) : ctx_(ctx) {}
   void OnCancel() override {
     if (!work) return;
-    if (DeadlinePassed(ctx_)) work->deadline_passed = true;
+    if (DeadlinePassed(ctx_, accepted_)) work->deadline_passed = true;
     work->cancelled = true;
   }
   void OnDone() override { delete this; }
@@ -36,6 +42,7 @@ class PredictReactor final : public grpc::ServerUnaryReactor {
 
  private:
   grpc::CallbackServerContext* ctx_;
+  const std::chrono::system_clock::time_point accepted_ = std::chrono::system_clock::now();
 };
 
 // Serialises writes (gRPC allows one outstanding write per stream) and bounds what a slow or
@@ -87,7 +94,7 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   void OnCancel() override {
     std::lock_guard<std::mutex> l(mu_);
     cancelled_ = true;
-    deadline_ = DeadlinePassed(ctx_);
+    deadline_ = DeadlinePassed(ctx_, accepted_);
     if (!work) return;
     if (deadline_) work->deadline_passed = true;
     work->cancelled = true;
@@ -124,6 +131,7 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     }
   }
   grpc::CallbackServerContext* ctx_;
+  const std::chrono::system_clock::time_point accepted_ = std::chrono::system_clock::now();
   Metrics* metrics_;
   std::mutex mu_;
   std::deque<Message> pending_;
