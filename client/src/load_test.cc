@@ -122,6 +122,8 @@ LoadReport RunLoad(const LoadOptions& o) {
           report.server_queue_ms += call->response.timings().queue_ms();
           report.server_context_ms += call->response.timings().context_ms();
           report.server_diffusion_ms += call->response.timings().diffusion_ms();
+        } else {
+          report.error_latency_ms.push_back(std::chrono::duration<double, std::milli>(now - call->start).count());
         }
       }
     }
@@ -185,6 +187,7 @@ nlohmann::json LoadReport::ToJson() const {
                       {"by_status_code", by_status}, {"window_s", window_s},
                       {"requests_per_s", completed / window_s}, {"samples_per_s", samples / window_s},
                       {"latency_ms", LatencyJson(latency_ms)}, {"latency_histogram", HistogramJson(latency_ms)},
+                      {"error_latency_ms", LatencyJson(error_latency_ms)},
                       {"timeline", TimelineJson(completions, window_s)},
                       {"server_ms", {{"queue", server_queue_ms}, {"context", server_context_ms}, {"diffusion", server_diffusion_ms}}},
                       {"concurrency", st.concurrency}, {"rate", st.rate}};

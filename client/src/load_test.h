@@ -46,6 +46,7 @@ struct LoadReport {
   int64_t sent = 0, completed = 0, ok = 0;
   std::map<std::string, int64_t> by_status;
   std::vector<double> latency_ms;  // successful requests, measured window only
+  std::vector<double> error_latency_ms;  // failed ones (rejections at admission, expiries)
   std::vector<Completion> completions;  // every measured call, in completion order
   double window_s = 0;
   int64_t samples = 0;

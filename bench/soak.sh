@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Overload soak (a separate command, not a test): for DDPM-200 and DDIM-20 in turn, against a
+# real server on 127.0.0.1,
+#  1. unloaded latency (one request in flight) and saturation (closed loop, SOAK_INFLIGHT in flight,
+#     30 s deadlines: nothing refused);
+#  2. open loop at 2x the saturation rate for SOAK_SECONDS, every call with a deadline of
+#     SOAK_DEADLINE seconds (default: twice the saturation p99 latency, so that the queue cannot
+#     absorb the overload and admission has to refuse);
+#  3. unloaded latency again once the overload has drained (recovery).
+# Reports the server's RSS growth (VmRSS from /proc/PID/status), the p99 latency of rejected
+# calls, goodput (OK completions/s) under overload against saturation, and recovery; whether the
+# server survived. Numbers go to $BUILD/bench/soak.md (docs/admission.md quotes a run).
+# usage: bench/soak.sh [weights] [scene.json]   (env: BUILD=build SOAK_SECONDS=60 SOAK_DEADLINE=seconds)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+weights=${1:-model/weights/equidiff-us101.safetensors}
+scene=${2:-examples/scenes/us101-test-0.json}
+build=${BUILD:-build}
+seconds=${SOAK_SECONDS:-60}
+inflight=${SOAK_INFLIGHT:-32}
+threads=${THREADS:-$(nproc)}
+out=$build/bench/soak
+mkdir -p "$out"
+cmake --build "$build" -j2 --target equidiff_server equidiff_client >/dev/null
+port=50578
+"./$build/server/equidiff_server" --weights "$weights" --address 127.0.0.1:$port --metrics_address "" \
+  --compute_threads "$threads" --log_level warn &
+srv=$!
+trap 'kill $srv 2>/dev/null || true' EXIT
+for i in $(seq 1 100); do "./$build/client/equidiff_client" health --address 127.0.0.1:$port >/dev/null 2>&1 && break; sleep 0.1; done
+rss() { awk '/VmRSS/ {print $2}' /proc/$srv/status; }  # kB
+# The load client exits non-zero when calls fail; under overload that is the point.
+C="./$build/client/equidiff_client load --address 127.0.0.1:$port --scene $scene --samples 20"
+for sampler in ddpm ddim; do
+  S="$C --sampler $sampler --ddim_steps 20"
+  echo "$sampler: unloaded latency..." >&2
+  $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_unloaded.json" >/dev/null || true
+  echo "$sampler: saturation..." >&2
+  $S --deadline 30 --concurrency "$inflight" --duration 15 --warmup 8 --json_out "$out/${sampler}_saturation.json" >/dev/null || true
+  rss > "$out/${sampler}_rss_before"
+  read -r rate deadline < <(/usr/bin/python3 -c "import json;r=json.load(open('$out/${sampler}_saturation.json'))[0]
+print(2 * r['ok'] / r['window_s'], '${SOAK_DEADLINE:-}' or max(0.5, 2 * r['latency_ms']['p99'] / 1e3))")
+  echo "$deadline" > "$out/${sampler}_deadline"
+  echo "$sampler: open loop at 2x saturation ($rate requests/s, $deadline s deadline) for $seconds s..." >&2
+  $S --deadline "$deadline" --rate "$rate" --duration "$seconds" --warmup 0 --json_out "$out/${sampler}_overload.json" >/dev/null || true
+  rss > "$out/${sampler}_rss_after"
+  sleep "$(/usr/bin/python3 -c "print(min(10, $deadline))")"  # what was admitted finishes or expires
+  echo "$sampler: recovery..." >&2
+  $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_recovery.json" >/dev/null || true
+done
+kill -0 $srv  # still alive: no crash
+/usr/bin/python3 - "$out" "$threads" "$seconds" <<'PY'
+import json, os, sys
+out, threads, seconds = sys.argv[1:4]
+ld = lambda n: json.load(open(f"{out}/{n}.json"))[0]
+rd = lambda n: int(open(f"{out}/{n}").read())
+cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
+lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server --compute_threads {threads}, defaults otherwise; "
+         f"1 target x 20 samples per call; 2x saturation for {seconds} s.", "",
+         "| sampler | saturation OK/s (p99 ms) | overload deadline | overload sent/s | overload OK/s (goodput) | goodput / saturation | "
+         "rejections | rejection p99 ms | OK p99 ms under overload | RSS growth | unloaded p50 before / after ms |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+for s in ("ddpm", "ddim"):
+    sat, ov, u0, u1 = ld(f"{s}_saturation"), ld(f"{s}_overload"), ld(f"{s}_unloaded"), ld(f"{s}_recovery")
+    sat_ok = sat["ok"] / sat["window_s"]
+    good = ov["ok"] / ov["window_s"]
+    codes = ", ".join(f"{k}: {v}" for k, v in sorted(ov["by_status_code"].items()) if k != "0")
+    growth = (rd(f"{s}_rss_after") - rd(f"{s}_rss_before")) / 1024
+    dl = float(open(f"{out}/{s}_deadline").read())
+    lines.append(f"| {s} | {sat_ok:.2f} ({sat['latency_ms']['p99']:.0f}) | {dl:.1f} s | {ov['sent'] / ov['window_s']:.2f} | {good:.2f} | {good / sat_ok:.2f} | {codes or 'none'} | "
+                 f"{ov['error_latency_ms']['p99']:.1f} | {ov['latency_ms']['p99']:.0f} | {growth:+.1f} MiB | "
+                 f"{u0['latency_ms']['p50']:.0f} / {u1['latency_ms']['p50']:.0f} |")
+lines += ["", "Status codes: 4 DEADLINE_EXCEEDED (refused at admission: cannot finish in time), 8 RESOURCE_EXHAUSTED (queue work bound)."]
+open(f"{out}/../soak.md", "w").write("\n".join(lines) + "\n")
+print("\n".join(lines))
+PY
