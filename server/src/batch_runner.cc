@@ -53,7 +53,7 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   if (w->deadline && rate_->known()) {
     const double need_s = w->schedule.iterations() * rate_->step_seconds();
     const double left_s = std::chrono::duration<double>(*w->deadline - t0).count();
-    if (need_s > left_s)
+    if (need_s * kEstimateMargin > left_s)
       return Finish(*w, absl::DeadlineExceededError(absl::StrFormat(
                             "cannot finish before the deadline: its %d iterations need an estimated %.0f ms "
                             "(%.2f ms/step), %.0f ms left after %.0f ms queued; not started",

@@ -66,7 +66,7 @@ absl::Status Scheduler::CheckDeadline(const Work& w, int64_t ahead) const {
   const double wait_s = rate_.seconds_until_free();
   const double estimate_s = wait_s + static_cast<double>(ahead) / rate + own_s;
   const double left_s = std::chrono::duration<double>(*w.deadline - clock_.Now()).count();
-  if (estimate_s <= left_s) return absl::OkStatus();
+  if (estimate_s * kEstimateMargin <= left_s) return absl::OkStatus();
   return absl::DeadlineExceededError(absl::StrFormat(
       "cannot finish before the deadline: estimated %.0f ms (%.0f ms until a batch row frees, %d queued row-steps "
       "ahead at %.0f row-steps/s, then %d x %d iterations at %.2f ms/step), deadline in %.0f ms",
