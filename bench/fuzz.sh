@@ -18,12 +18,13 @@ if ! command -v clang++ >/dev/null; then
   echo "clang++ not found: apt-get install clang libclang-rt-14-dev" >&2
   exit 2
 fi
+mkdir -p "$build"
 CXX=clang++ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEQUIDIFF_FUZZ=ON -DEQUIDIFF_SANITIZE=ON \
-  -DEQUIDIFF_BUILD_BENCH=OFF >"$build.configure.log" 2>&1 || { cat "$build.configure.log" >&2; exit 2; }
+  -DEQUIDIFF_BUILD_BENCH=OFF >"$build/fuzz-configure.log" 2>&1 || { cat "$build/fuzz-configure.log" >&2; exit 2; }
 targets=()
 for h in "${harnesses[@]}"; do targets+=("${h}_fuzz"); done
 start=$(date +%s)
-cmake --build "$build" -j"${JOBS:-2}" --target "${targets[@]}" >"$build.build.log" 2>&1 || { tail -30 "$build.build.log" >&2; exit 2; }
+cmake --build "$build" -j"${JOBS:-2}" --target "${targets[@]}" >"$build/fuzz-build.log" 2>&1 || { tail -30 "$build/fuzz-build.log" >&2; exit 2; }
 echo "build: $(( $(date +%s) - start )) s"
 printf '%-16s %8s %10s %8s %8s %8s\n' harness seconds execs exec/s cov crashes
 failed=0
