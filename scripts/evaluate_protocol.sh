@@ -3,6 +3,7 @@
 # US-101 and I-80, the given parts (val, test), 1000 scenes evenly spread, 20 samples, 95 % intervals from
 # resampling vehicles. Writes PREFIX_<set>-<part>[_<sampler>].json; an existing result is kept.
 # usage: scripts/evaluate_protocol.sh WEIGHTS PREFIX SAMPLER PART...   SAMPLER: ddpm | ddim20 | ddim10 ...
+# Environment: ROTATE=1 turns every scene (and its noise) by a random angle; SCENES (1000), THREADS (1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 weights=$1 prefix=$2 sampler=$3; shift 3
@@ -12,6 +13,7 @@ case $sampler in
   ddim*) flags=(--sampler ddim --ddim_steps "${sampler#ddim}") ;;
   *) echo "sampler must be ddpm or ddimN, got $sampler" >&2; exit 2 ;;
 esac
+[ "${ROTATE:-0}" = 1 ] && flags+=(--rotate)
 for part in "$@"; do
   for set in us101t i80t; do
     out=${prefix}_${set}-${part}_${sampler}.json

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The test command: a Release build with the full suite (C++ tests, the PyTorch twin's tests
-# and the parity-fixture regeneration), then an ASan + UBSan build running the C++ suite.
+# The test command: a Release build with the full suite (C++ tests, the PyTorch twin's tests, the
+# training-at-scale tests, the parity-fixture regeneration, the Python clients, the docs' links),
+# then an ASan + UBSan build running the C++ suite again (the pure-Python tests are not rerun
+# there), then a short libFuzzer run of each input parser under ASan + UBSan (clang).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=$(nproc)
@@ -10,4 +12,7 @@ ctest --test-dir build --output-on-failure
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEQUIDIFF_SANITIZE=ON -DEQUIDIFF_BUILD_BENCH=OFF
 cmake --build build-asan -j"$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  ctest --test-dir build-asan --output-on-failure -E "pytorch_twin_tests|parity_fixture_regenerate|parity_test_fresh_fixture"
+  ctest --test-dir build-asan --output-on-failure \
+  -E "pytorch_twin_tests|parity_fixture_regenerate|parity_test_fresh_fixture|training_scale_tests|sumo_pipeline_test|docs_links_test"
+# Fuzzing: 5 s per harness from its seed corpus (longer runs: bash bench/fuzz.sh SECONDS).
+JOBS=$jobs bash bench/fuzz.sh 5

@@ -76,6 +76,10 @@ int main(int argc, char** argv) {
     truth[i] = s.future;
     j.num_samples = absl::GetFlag(FLAGS_samples);
     j.seed = absl::GetFlag(FLAGS_seed) + i;
+    // World-frame noise, the PyTorch twin's convention, so training/evaluate.py --compare can match
+    // these numbers draw for draw; --rotate then turns the noise with the scene explicitly. (The
+    // server draws in the target's heading frame, which turns with the scene by itself.)
+    j.noise_frame = NoiseFrame::kWorld;
     j.sampler = sampler;
     if (absl::GetFlag(FLAGS_rotate)) {
       const double a = angle[i] = uni(angles);

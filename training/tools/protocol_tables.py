@@ -20,15 +20,22 @@ def ratio_cell(ev, h=4, interval=True):
     return f"{r[0]:.3f} [{r[1]:.3f}, {r[2]:.3f}]" if interval else f"{r[0]:.3f}"
 
 
+# Runs that are not lever configs but are compared on the same validation and test parts.
+EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US-101 by vehicle id over all 15 minutes, "
+                                   "and simulated traffic; never saw I-80)"),
+              ("finetune_i80_c128", "C = 128: the previous weights fine-tuned on both train parts with every lever of "
+                                    "lever 5 (training/configs/protocol/finetune_i80_c128.json)"))
+
+
 def lever_rows(results, sampler):
     rows = []
-    for cfg in sorted(glob.glob("training/configs/protocol/lever*.json"), key=lambda p: int(os.path.basename(p)[5:].split("_")[0])):
-        name = os.path.basename(cfg)[:-5]
+    configs = sorted(glob.glob("training/configs/protocol/lever*.json"), key=lambda p: int(os.path.basename(p)[5:].split("_")[0]))
+    runs = [(os.path.basename(c)[:-5], load(c)["comment"].split(": ", 1)[1].split(". Same seed")[0]) for c in configs]
+    for name, comment in runs + list(EXTRA_RUNS):
         files = {(s, part): os.path.join(results, f"{name}_{s}-{part}_{sampler}.json") for s, _ in SETS for part in ("val", "test")}
         if not all(os.path.exists(p) for p in files.values()):
             continue
         ev = {k: load(p) for k, p in files.items()}
-        comment = load(cfg)["comment"].split(": ", 1)[1].split(". Same seed")[0]
         val_mean = sum(sum(r[0] for r in ev[(s, "val")]["protocol"]["rmse_ratio_to_cv"]) / 5 for s, _ in SETS) / 2
         rows.append(f"| {name} | {comment} | {val_mean:.3f} | " +
                     " | ".join(ratio_cell(ev[(s, 'val')], interval=False) for s, _ in SETS) + " | " +
