@@ -73,7 +73,11 @@ run="$out/run"
 if ! grep -q " done$" "$run/train.log" 2>/dev/null; then
   if [ "$nproc" -gt 1 ]; then
     # --redirects/--tee: torchrun 1.13's default "0" does not parse on Python 3.11 (IntFlag change).
-    $py -m torch.distributed.run --standalone --nnodes 1 --nproc_per_node "$nproc" --redirects 1 --tee 1 \
+    # A literal loopback address, not --standalone's "localhost", which a machine without
+    # /etc/hosts (a fresh container) cannot resolve.
+    port=$($py -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    $py -m torch.distributed.run --nnodes 1 --nproc_per_node "$nproc" --master_addr 127.0.0.1 --master_port "$port" \
+      --redirects 1 --tee 1 \
       "$repo/training/train.py" --config "$config" --out "$run" --device "$device"
   else
     $py "$repo/training/train.py" --config "$config" --out "$run" --device "$device"
