@@ -338,6 +338,21 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
   EXPECT_THAT(res->body, HasSubstr("equidiff_queue_depth 0"));
 }
 
+// Sends `req` from its own thread and returns once its rows are in diffusion (`rows` active rows
+// on the metrics endpoint), however slow this machine is right now; the test keeps the future.
+std::future<grpc::Status> PredictUntilInDiffusion(InferenceServer& server, v1::PredictRequest req, int rows) {
+  const int port = server.port();
+  auto call = std::async(std::launch::async, [port, req = std::move(req)] {
+    grpc::ClientContext ctx;
+    v1::PredictResponse resp;
+    return Stub(port)->Predict(&ctx, req, &resp);
+  });
+  const std::string active = "equidiff_active_rows " + std::to_string(rows);
+  for (int i = 0; i < 500 && server.metrics().Render().find(active) == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  return call;
+}
+
 TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   ServerOptions o;
   o.scheduler.max_batch_rows = 4;  // 100 samples: 25 waves of 200 steps, still running at shutdown
@@ -345,14 +360,7 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   const int port = server->port();
   std::mt19937 gen(6);
   const auto req = RequestFor(testing::RandomScene(gen, 2), 100, 1, {});
-  auto busy = std::async(std::launch::async, [&] {
-    grpc::ClientContext ctx;
-    v1::PredictResponse resp;
-    return Stub(port)->Predict(&ctx, req, &resp);
-  });
-  // Wait until the request is in diffusion (however slow this machine is right now).
-  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  auto busy = PredictUntilInDiffusion(*server, req, 4);
   ASSERT_THAT(server->metrics().Render(), HasSubstr("equidiff_active_rows 4")) << "the request never reached diffusion";
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
@@ -418,14 +426,7 @@ TEST(ServerAdmissionTest, SmallRequestIsNotStuckBehindAHugeOne) {
   auto server = StartServer(o);
   const int port = server->port();
   std::mt19937 gen(4);
-  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});
-  auto big = std::async(std::launch::async, [&] {
-    grpc::ClientContext ctx;
-    v1::PredictResponse resp;
-    return Stub(port)->Predict(&ctx, huge, &resp);
-  });
-  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  auto big = PredictUntilInDiffusion(*server, RequestFor(testing::RandomScene(gen, 2), 400, 1, {}), 4);
   const Scene small_scene = testing::RandomScene(gen, 1);
   grpc::ClientContext ctx;
   v1::PredictResponse resp;
@@ -445,14 +446,8 @@ TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
   auto server = StartServer(o);
   const int port = server->port();
   std::mt19937 gen(5);
-  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // 80,000 row-steps ahead
-  auto big = std::async(std::launch::async, [&] {
-    grpc::ClientContext ctx;
-    v1::PredictResponse resp;
-    return Stub(port)->Predict(&ctx, huge, &resp);
-  });
-  for (int i = 0; i < 500 && server->metrics().Render().find("equidiff_active_rows 4") == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  // 80,000 row-steps ahead.
+  auto big = PredictUntilInDiffusion(*server, RequestFor(testing::RandomScene(gen, 2), 400, 1, {}), 4);
   std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a few steps measured
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));

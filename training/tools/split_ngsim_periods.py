@@ -39,22 +39,27 @@ def origin_ms(fields, col_frame, col_time):
         return None
 
 
+def kept_rows(path, keep):
+    """Yields (header, line, location, origin ms or None) for every row of a kept location."""
+    with open(path) as f:
+        header = f.readline()
+        _, col_frame, col_time, col_loc = columns(header, path)
+        for line in f:
+            fields = line.split(",")
+            loc = fields[col_loc].strip() if len(fields) > col_loc else ""
+            if loc in keep:
+                yield header, line, loc, origin_ms(fields, col_frame, col_time)
+
+
 def find_periods(path, keep):
     """Pass 1: location -> sorted list of (first origin, last origin) clusters, rows skipped."""
     seen = collections.defaultdict(set)
     skipped = 0
-    with open(path) as f:
-        _, col_frame, col_time, col_loc = columns(f.readline(), path)
-        for line in f:
-            fields = line.split(",")
-            loc = fields[col_loc].strip() if len(fields) > col_loc else ""
-            if loc not in keep:
-                continue
-            o = origin_ms(fields, col_frame, col_time)
-            if o is None:
-                skipped += 1
-                continue
-            seen[loc].add(o // 1000)
+    for _, _, loc, o in kept_rows(path, keep):
+        if o is None:
+            skipped += 1
+            continue
+        seen[loc].add(o // 1000)
     periods = {}
     for loc, secs in seen.items():
         clusters = []
@@ -78,23 +83,15 @@ def write_periods(path, out_dir, periods, keep):
     """Pass 2: every kept row, unchanged, into its period's file; -> rows per (loc, k)."""
     files, rows = {}, collections.Counter()
     try:
-        with open(path) as f:
-            header = f.readline()
-            _, col_frame, col_time, col_loc = columns(header, path)
-            for line in f:
-                fields = line.split(",")
-                loc = fields[col_loc].strip() if len(fields) > col_loc else ""
-                if loc not in keep:
-                    continue
-                o = origin_ms(fields, col_frame, col_time)
-                k = None if o is None else period_of(periods, loc, o)
-                if k is None:
-                    continue
-                if (loc, k) not in files:
-                    files[(loc, k)] = open(os.path.join(out_dir, f"{loc}-p{k + 1}.csv"), "w")
-                    files[(loc, k)].write(header)
-                files[(loc, k)].write(line if line.endswith("\n") else line + "\n")
-                rows[(loc, k)] += 1
+        for header, line, loc, o in kept_rows(path, keep):
+            k = None if o is None else period_of(periods, loc, o)
+            if k is None:
+                continue
+            if (loc, k) not in files:
+                files[(loc, k)] = open(os.path.join(out_dir, f"{loc}-p{k + 1}.csv"), "w")
+                files[(loc, k)].write(header)
+            files[(loc, k)].write(line if line.endswith("\n") else line + "\n")
+            rows[(loc, k)] += 1
     finally:
         for fh in files.values():
             fh.close()
