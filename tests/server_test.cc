@@ -213,6 +213,10 @@ TEST(ServerLimitsTest, QueueFullIsResourceExhaustedAtOnce) {
   o.scheduler.max_queue_size = 1;
   o.scheduler.max_batch_rows = 1;
   o.limits.max_samples = 1000;
+  // These calls cannot finish in their 3 s either: with late refusal on, whether one is refused as
+  // late (DEADLINE_EXCEEDED) or as queue-full depends on when the step rate is first measured.
+  // This test is about the count bound alone (late refusal: ServerAdmissionTest).
+  o.scheduler.reject_late = false;
   auto server = StartServer(o);
   std::mt19937 gen(2);
   const auto req = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // 400 x 200 steps, 1 row at a time
