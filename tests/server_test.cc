@@ -3,6 +3,7 @@
 // never changes them, every bad input gets its status and a message naming the field, and
 // queue limits, deadlines, cancellation, shutdown, health and streaming behave.
 #include <atomic>
+#include <functional>
 #include <future>
 #include <thread>
 
@@ -29,6 +30,12 @@ std::unique_ptr<InferenceServer> StartServer(ServerOptions o = {}) {
   auto s = InferenceServer::Start(Weights(), o);
   EXPECT_TRUE(s.ok()) << s.status();
   return s.ok() ? std::move(*s) : nullptr;
+}
+
+// Polls `done` every `every` until it holds or `tries` polls have passed: a slow machine is
+// waited for, a broken server is not waited for forever. The caller asserts afterwards.
+void WaitFor(const std::function<bool()>& done, int tries, std::chrono::milliseconds every) {
+  for (int i = 0; i < tries && !done(); ++i) std::this_thread::sleep_for(every);
 }
 
 std::unique_ptr<v1::EquiDiff::Stub> Stub(int port) {
@@ -269,8 +276,7 @@ TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
   ctx2.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   EXPECT_TRUE(stub->Predict(&ctx2, RequestFor(testing::RandomScene(gen, 1), 2, 1, {SamplerKind::kDdim, 5}), &resp).ok());
   const std::string want = "code=\"DEADLINE_EXCEEDED\"} 2";
-  for (int i = 0; i < 100 && server->metrics().Render().find(want) == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  WaitFor([&] { return server->metrics().Render().find(want) != std::string::npos; }, 100, std::chrono::milliseconds(20));
   EXPECT_THAT(server->metrics().Render(), HasSubstr(want));
 }
 
@@ -292,8 +298,7 @@ TEST(ServerCancelTest, ClientCancelStopsTheRequest) {
   EXPECT_EQ(st.error_code(), grpc::StatusCode::CANCELLED);
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
   // The server noticed and recorded the cancellation.
-  for (int i = 0; i < 100 && server_->metrics().Render().find("code=\"CANCELLED\"") == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  WaitFor([&] { return server_->metrics().Render().find("code=\"CANCELLED\"") != std::string::npos; }, 100, std::chrono::milliseconds(20));
   EXPECT_THAT(server_->metrics().Render(), HasSubstr("code=\"CANCELLED\"} 1"));
 }
 
@@ -352,8 +357,8 @@ std::future<grpc::Status> PredictUntilInDiffusion(InferenceServer& server, v1::P
     return Stub(port)->Predict(&ctx, req, &resp);
   });
   const std::string active = "equidiff_active_rows " + std::to_string(rows);
-  for (int i = 0; i < 500 && server.metrics().Render().find(active) == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  WaitFor([&] { return server.metrics().Render().find(active) != std::string::npos; }, 500,
+          std::chrono::milliseconds(10));
   return call;
 }
 
@@ -518,8 +523,7 @@ TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   auto reader = Stub(server->port())->PredictStream(&ctx, BigStream(gen));
   // Wait until the server has computed every iteration (100 snapshots, ~25 MB if all were kept).
-  for (int i = 0; i < 1000 && MetricValue(*server, "equidiff_samples_total") < 500; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  WaitFor([&] { return MetricValue(*server, "equidiff_samples_total") >= 500; }, 1000, std::chrono::milliseconds(10));
   ASSERT_EQ(MetricValue(*server, "equidiff_samples_total"), 500);
   const double held = MetricValue(*server, "equidiff_stream_buffered_bytes");
   EXPECT_GT(held, 0);
@@ -527,8 +531,7 @@ TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
   EXPECT_GT(MetricValue(*server, "equidiff_stream_snapshots_dropped_total"), 20);
   ctx.TryCancel();
   reader->Finish();
-  for (int i = 0; i < 200 && MetricValue(*server, "equidiff_stream_buffered_bytes") != 0; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  WaitFor([&] { return MetricValue(*server, "equidiff_stream_buffered_bytes") == 0; }, 200, std::chrono::milliseconds(10));
   EXPECT_EQ(MetricValue(*server, "equidiff_stream_buffered_bytes"), 0);
 }
 
@@ -542,8 +545,7 @@ TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(1500));
   auto reader = Stub(server->port())->PredictStream(&ctx, BigStream(gen));
   const std::string want = "equidiff_requests_total{method=\"PredictStream\",code=\"DEADLINE_EXCEEDED\"} 1";
-  for (int i = 0; i < 500 && server->metrics().Render().find(want) == std::string::npos; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  WaitFor([&] { return server->metrics().Render().find(want) != std::string::npos; }, 500, std::chrono::milliseconds(10));
   EXPECT_THAT(server->metrics().Render(), HasSubstr(want));
   EXPECT_THAT(server->metrics().Render(), ::testing::Not(HasSubstr("method=\"PredictStream\",code=\"OK\"")));
   reader->Finish();
@@ -563,8 +565,7 @@ TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
     v1::PredictResponse resp;
     return Stub(port)->Predict(&first_ctx, RequestFor(testing::RandomScene(gen, 2), 640, 1, {}), &resp);
   });
-  for (int k = 0; k < 1000 && MetricValue(*server, "equidiff_active_rows") < 64; ++k)
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  WaitFor([&] { return MetricValue(*server, "equidiff_active_rows") >= 64; }, 1000, std::chrono::milliseconds(2));
   auto second = std::async(std::launch::async, [&] {  // the idle thread takes this one
     grpc::ClientContext ctx;
     v1::PredictResponse resp;
@@ -580,8 +581,7 @@ TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
   EXPECT_TRUE(second.get().ok());
   first_ctx.TryCancel();
   EXPECT_EQ(first.get().error_code(), grpc::StatusCode::CANCELLED);
-  for (int i = 0; i < 500 && MetricValue(*server, "equidiff_active_rows") != 0; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  WaitFor([&] { return MetricValue(*server, "equidiff_active_rows") == 0; }, 500, std::chrono::milliseconds(2));
   EXPECT_EQ(MetricValue(*server, "equidiff_active_rows"), 0);
 }
 
@@ -594,14 +594,8 @@ TEST(ServerStreamTest, EverySnapshotHoldsEverySampleBesideABusyRequest) {
   auto server = StartServer(o);
   const int port = server->port();
   std::mt19937 gen(15);
-  const auto huge = RequestFor(testing::RandomScene(gen, 2), 400, 1, {});  // keeps all 8 rows busy
-  auto big = std::async(std::launch::async, [&] {
-    grpc::ClientContext ctx;
-    v1::PredictResponse resp;
-    return Stub(port)->Predict(&ctx, huge, &resp);
-  });
-  for (int i = 0; i < 500 && MetricValue(*server, "equidiff_active_rows") < 8; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  // Keeps all 8 rows busy.
+  auto big = PredictUntilInDiffusion(*server, RequestFor(testing::RandomScene(gen, 2), 400, 1, {}), 8);
   const Scene s = testing::RandomScene(gen, 3);
   auto req = RequestFor(s, 6, 3, {SamplerKind::kDdim, 50});
   req.set_snapshot_every(5);
