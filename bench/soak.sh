@@ -7,10 +7,11 @@
 #     SOAK_DEADLINE seconds (default: twice the saturation p99 latency, so that the queue cannot
 #     absorb the overload and admission has to refuse);
 #  3. unloaded latency again once the overload has drained (recovery).
-# Reports the server's RSS growth (VmRSS from /proc/PID/status), the p99 latency of rejected
-# calls, goodput (OK completions/s) under overload against saturation, and recovery; whether the
+# Reports the server's RSS growth (VmRSS from /proc/PID/status), failed calls by kind (refused
+# at admission, refused when leaving the queue, expired after admission) with their p99 latency, goodput (OK completions/s) under overload against saturation, and recovery; whether the
 # server survived. Numbers go to $BUILD/bench/soak.md (docs/admission.md quotes a run).
-# usage: bench/soak.sh [weights] [scene.json]   (env: BUILD=build SOAK_SECONDS=60 SOAK_DEADLINE=seconds)
+# usage: bench/soak.sh [weights] [scene.json]   (env: BUILD=build SOAK_SECONDS=60 SOAK_DEADLINE=seconds THREADS=compute threads
+#        SOAK_SATURATION_SECONDS=30)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 weights=${1:-model/weights/equidiff-us101.safetensors}
@@ -18,13 +19,15 @@ scene=${2:-examples/scenes/us101-test-0.json}
 build=${BUILD:-build}
 seconds=${SOAK_SECONDS:-60}
 inflight=${SOAK_INFLIGHT:-32}
-threads=${THREADS:-$(nproc)}
+# Long enough for several waves of completions: with 32 in flight a DDPM call takes ~8 s here.
+sat_seconds=${SOAK_SATURATION_SECONDS:-30}
+threads=${THREADS:-}  # empty: the server's own default (every usable CPU)
 out=$build/bench/soak
 mkdir -p "$out"
 cmake --build "$build" -j2 --target equidiff_server equidiff_client >/dev/null
 port=50578
 "./$build/server/equidiff_server" --weights "$weights" --address 127.0.0.1:$port --metrics_address "" \
-  --compute_threads "$threads" --log_level warn &
+  ${threads:+--compute_threads "$threads"} --log_level warn &
 srv=$!
 trap 'kill $srv 2>/dev/null || true' EXIT
 for i in $(seq 1 100); do "./$build/client/equidiff_client" health --address 127.0.0.1:$port >/dev/null 2>&1 && break; sleep 0.1; done
@@ -36,7 +39,7 @@ for sampler in ddpm ddim; do
   echo "$sampler: unloaded latency..." >&2
   $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_unloaded.json" >/dev/null || true
   echo "$sampler: saturation..." >&2
-  $S --deadline 30 --concurrency "$inflight" --duration 15 --warmup 8 --json_out "$out/${sampler}_saturation.json" >/dev/null || true
+  $S --deadline 30 --concurrency "$inflight" --duration "$sat_seconds" --warmup 10 --json_out "$out/${sampler}_saturation.json" >/dev/null || true
   rss > "$out/${sampler}_rss_before"
   read -r rate deadline < <(/usr/bin/python3 -c "import json;r=json.load(open('$out/${sampler}_saturation.json'))[0]
 print(2 * r['ok'] / r['window_s'], '${SOAK_DEADLINE:-}' or max(0.5, 2 * r['latency_ms']['p99'] / 1e3))")
@@ -49,28 +52,31 @@ print(2 * r['ok'] / r['window_s'], '${SOAK_DEADLINE:-}' or max(0.5, 2 * r['laten
   $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_recovery.json" >/dev/null || true
 done
 kill -0 $srv  # still alive: no crash
-/usr/bin/python3 - "$out" "$threads" "$seconds" <<'PY'
+/usr/bin/python3 - "$out" "${threads:-}" "$seconds" <<'PY'
 import json, os, sys
 out, threads, seconds = sys.argv[1:4]
 ld = lambda n: json.load(open(f"{out}/{n}.json"))[0]
 rd = lambda n: int(open(f"{out}/{n}").read())
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
-lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server --compute_threads {threads}, defaults otherwise; "
+lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server " + (f"--compute_threads {threads}, " if threads else "") + "defaults otherwise; "
          f"1 target x 20 samples per call; 2x saturation for {seconds} s.", "",
          "| sampler | saturation OK/s (p99 ms) | overload deadline | overload sent/s | overload OK/s (goodput) | goodput / saturation | "
-         "rejections | rejection p99 ms | OK p99 ms under overload | RSS growth | unloaded p50 before / after ms |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "refused at admission (p99 ms) | queued, then refused (p99 ms) | expired after admission | OK p99 ms under overload | RSS growth | unloaded p50 before / after ms |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 for s in ("ddpm", "ddim"):
     sat, ov, u0, u1 = ld(f"{s}_saturation"), ld(f"{s}_overload"), ld(f"{s}_unloaded"), ld(f"{s}_recovery")
     sat_ok = sat["ok"] / sat["window_s"]
     good = ov["ok"] / ov["window_s"]
-    codes = ", ".join(f"{k}: {v}" for k, v in sorted(ov["by_status_code"].items()) if k != "0")
+    f = ov["failures"]
+    kind = lambda k: f"{f[k]['count']} ({f[k]['latency_ms']['p99']:.1f})" if f[k]["count"] else "0"
     growth = (rd(f"{s}_rss_after") - rd(f"{s}_rss_before")) / 1024
     dl = float(open(f"{out}/{s}_deadline").read())
-    lines.append(f"| {s} | {sat_ok:.2f} ({sat['latency_ms']['p99']:.0f}) | {dl:.1f} s | {ov['sent'] / ov['window_s']:.2f} | {good:.2f} | {good / sat_ok:.2f} | {codes or 'none'} | "
-                 f"{ov['error_latency_ms']['p99']:.1f} | {ov['latency_ms']['p99']:.0f} | {growth:+.1f} MiB | "
+    lines.append(f"| {s} | {sat_ok:.2f} ({sat['latency_ms']['p99']:.0f}) | {dl:.1f} s | {ov['sent'] / ov['window_s']:.2f} | {good:.2f} | {good / sat_ok:.2f} | {kind('refused')} | "
+                 f"{kind('not_started')} | {f['expired']['count'] + f['other']['count']} | {ov['latency_ms']['p99']:.0f} | {growth:+.1f} MiB | "
                  f"{u0['latency_ms']['p50']:.0f} / {u1['latency_ms']['p50']:.0f} |")
-lines += ["", "Status codes: 4 DEADLINE_EXCEEDED (refused at admission: cannot finish in time), 8 RESOURCE_EXHAUSTED (queue work bound)."]
+lines += ["", "Refused at admission: RESOURCE_EXHAUSTED (a bound) or DEADLINE_EXCEEDED \"cannot finish before the deadline\" "
+          "when the call arrives; queued, then refused: DEADLINE_EXCEEDED \"not started\" when it leaves the queue; expired: "
+          "the deadline passed during its diffusion (the load client's `failures`, client/src/load_test.h)."]
 open(f"{out}/../soak.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY

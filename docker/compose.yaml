@@ -9,7 +9,8 @@ services:
     ports:
       - "50051:50051"
       - "9090:9090"
-    command: ["--compute_threads", "2", "--max_batch_rows", "320"]
+    # Threads: every CPU the container may use (affinity and CPU quota), unless flags say.
+    command: ["--max_batch_rows", "320"]
   loadtest:
     image: equidiff-serve:latest
     depends_on:

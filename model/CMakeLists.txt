@@ -16,6 +16,8 @@ add_library(equidiff_model
   src/encoder.cc
   src/denoiser.cc
   src/gemm.cc
+  src/gemm_bf16.cc
+  src/precision.cc
   src/schedule.cc
   src/noise.cc
   src/noise_frame.cc
@@ -31,5 +33,5 @@ target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
 target_link_libraries(equidiff_model
   PUBLIC equidiff_worker_pool Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
-  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
+  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto spdlog::spdlog)
 target_compile_options(equidiff_model PRIVATE -Wall -Wextra)

@@ -4,7 +4,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # The scheduler (queue, admission, batching, metrics) knows model types only: no protobuf, no gRPC.
 add_library(equidiff_scheduler
-  src/clock.cc src/metrics.cc src/step_rate.cc src/request_queue.cc src/batch_runner.cc src/scheduler.cc)
+  src/clock.cc src/metrics.cc src/step_rate.cc src/request_queue.cc src/work_encoding.cc src/batch_runner.cc
+  src/scheduler.cc)
 target_include_directories(equidiff_scheduler PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(equidiff_scheduler PUBLIC equidiff_model absl::synchronization spdlog::spdlog)
 target_compile_options(equidiff_scheduler PRIVATE -Wall -Wextra)
@@ -12,7 +13,7 @@ target_compile_options(equidiff_scheduler PRIVATE -Wall -Wextra)
 # The service layer: proto <-> model types, the gRPC handlers, the server's wiring.
 add_library(equidiff_server_lib
   src/request_parser.cc src/response_builder.cc src/service.cc src/inference_server.cc
-  src/listen_address.cc src/connection_acceptor.cc src/http_endpoint.cc src/tls_options.cc)
+  src/listen_address.cc src/cpu_budget.cc src/connection_acceptor.cc src/http_endpoint.cc src/tls_options.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_scheduler equidiff_proto gRPC::grpc++ gRPC::grpc++_reflection
                       spdlog::spdlog nlohmann_json::nlohmann_json PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)

@@ -17,6 +17,14 @@ equidiff_test(parity_test)
 equidiff_test(batching_test)
 # Counts malloc calls made from our code (Eigen included) during the diffusion loop.
 target_link_options(batching_test PRIVATE -Wl,--wrap=malloc)
+# The bf16 path (docs/precision.md): kernel, batching within bf16, bf16 vs fp32, fallback, flags.
+equidiff_test(precision_test)
+target_link_libraries(precision_test PRIVATE spdlog::spdlog)
+target_link_options(precision_test PRIVATE -Wl,--wrap=malloc)
+target_compile_definitions(precision_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>" EQUIDIFF_EVAL_BIN="$<TARGET_FILE:equidiff_eval_tool>")
+add_dependencies(precision_test equidiff_server equidiff_eval_tool)
 
 # When PyTorch is installed, regenerate the parity fixture from the twin's current code and
 # check (a) it equals the committed one and (b) the C++ engine matches the fresh one too, so
@@ -115,6 +123,10 @@ else()
 endif()
 
 # The scheduler alone on a manual clock (no gRPC, no sleeping on the wall clock).
+# The server's default threads from the affinity mask and the cgroup CPU quota.
+add_executable(cpu_budget_test cpu_budget_test.cc)
+target_link_libraries(cpu_budget_test PRIVATE equidiff_server_lib GTest::gtest_main)
+add_test(NAME cpu_budget_test COMMAND cpu_budget_test)
 add_executable(scheduler_test scheduler_test.cc)
 target_link_libraries(scheduler_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME scheduler_test COMMAND scheduler_test)
@@ -167,10 +179,10 @@ function(equidiff_help_test target flags)
     COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
 endfunction()
 equidiff_help_test(equidiff_server
-  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca")
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts")
 equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
-equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name")
+equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name,precision")
 equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride")
 
 # The docs are complete on their own: links and anchors in README.md and docs/, and the docs/

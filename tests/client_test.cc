@@ -280,3 +280,21 @@ TEST(HtmlReportTest, EscapesTextAndFetchesNothing) {
 
 }  // namespace
 }  // namespace equidiff::client
+
+// The soak tells refusals (fast, at admission) from calls that were queued and then refused,
+// and from calls that expired after admission, by the server's messages (docs/admission.md).
+TEST(ClassifyFailure, TellsRefusalsFromExpiries) {
+  using equidiff::client::ClassifyFailure;
+  using equidiff::client::FailureKind;
+  const auto de = grpc::StatusCode::DEADLINE_EXCEEDED;
+  EXPECT_EQ(ClassifyFailure({grpc::StatusCode::RESOURCE_EXHAUSTED, "queue holds 800000 row-steps"}), FailureKind::kRefused);
+  EXPECT_EQ(ClassifyFailure({de, "cannot finish before the deadline: estimated 900 ms (...), deadline in 500 ms"}),
+            FailureKind::kRefused);
+  EXPECT_EQ(ClassifyFailure({de, "cannot finish before the deadline: its 200 iterations need an estimated 700 ms "
+                                 "(3.50 ms/step), 400 ms left after 90 ms queued; not started"}),
+            FailureKind::kNotStarted);
+  EXPECT_EQ(ClassifyFailure({de, "deadline passed while queued"}), FailureKind::kNotStarted);
+  EXPECT_EQ(ClassifyFailure({de, "Deadline Exceeded"}), FailureKind::kExpired);
+  EXPECT_EQ(ClassifyFailure({grpc::StatusCode::UNAVAILABLE, "connection refused"}), FailureKind::kOther);
+  EXPECT_STREQ(equidiff::client::FailureKindName(FailureKind::kNotStarted), "not_started");
+}

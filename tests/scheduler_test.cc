@@ -5,6 +5,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "batch_runner.h"
 #include "scheduler.h"
 #include "support/test_scenes.h"
 
@@ -153,6 +154,102 @@ TEST_F(SchedulerTest, QueueIsBoundedByWorkNotRequestCount) {
   clock_.Advance(1000ms);
   EXPECT_TRUE(a_done.get().ok());
   EXPECT_TRUE(small_done.get().ok());
+}
+
+}  // namespace
+}  // namespace equidiff::server
+
+namespace equidiff::server {
+namespace {
+
+// Admission's step time is the loop's period, not the step alone: time spent between two steps
+// (encoding a new request, bookkeeping) slows every row, and leaving it out let admitted calls
+// expire under overload. On the manual clock a step itself takes no time, so all that is seen
+// is what passed between steps; time the thread spent idle is not counted.
+TEST_F(SchedulerTest, StepRateCountsTheTimeBetweenStepsButNotIdleTime) {
+  StepRate rate(1);
+  BatchRunner runner(*engine_, 0, 64, 1, &metrics_, clock_, &rate, [](Work&, const absl::Status&) {});
+  auto w = WorkFor(testing::RandomScene(gen_, 2), 4, {SamplerKind::kDdpm, 20});
+  w->schedule = *engine_->MakeSchedule(w->request.sampler);
+  runner.Start(w);
+  runner.FillRows();
+  runner.Step();  // the first step after idleness has no "between"
+  EXPECT_FALSE(rate.known());
+  for (int i = 0; i < 10; ++i) {
+    clock_.Advance(4ms);
+    runner.Step();
+  }
+  ASSERT_TRUE(rate.known());
+  EXPECT_NEAR(rate.step_seconds(), 0.004, 1e-9);
+  runner.NoteIdle();
+  clock_.Advance(1s);
+  runner.Step();
+  EXPECT_NEAR(rate.step_seconds(), 0.004, 1e-9);  // a second of idleness would have moved it by 50 ms
+}
+
+}  // namespace
+}  // namespace equidiff::server
+
+namespace equidiff::server {
+namespace {
+
+// True if `w` gets encoded within `wait` (polled): read under the encoding's own lock.
+bool EncodedWithin(Work& w, std::chrono::milliseconds wait) {
+  const auto until = std::chrono::steady_clock::now() + wait;
+  while (true) {
+    {
+      absl::MutexLock l(&w.encoding.mu);
+      if (w.encoding.done) return true;
+    }
+    if (std::chrono::steady_clock::now() > until) return false;
+    std::this_thread::sleep_for(2ms);
+  }
+}
+
+// Request B waits in the queue while A (a stream filling the whole batch) runs. With prefetch
+// on, B is encoded during A's diffusion, off the compute thread, which A's snapshot callback
+// (on the compute thread) observes; with it off, B is encoded only when it starts. Both give
+// the same samples, bit for bit.
+TEST_F(SchedulerTest, QueuedRequestIsEncodedWhileTheBatchStepsWithTheSameResults) {
+  const Scene scene_a = testing::RandomScene(gen_, 3), scene_b = testing::RandomScene(gen_, 6);
+  auto run = [&](bool prefetch, bool* b_encoded_while_a_ran) {
+    SchedulerOptions o;
+    o.max_batch_rows = 4;
+    o.max_queue_delay_ms = 0;
+    o.prefetch_contexts = prefetch;
+    auto scheduler = Make(o);
+    auto a = WorkFor(scene_a, 4, {SamplerKind::kDdim, 10});
+    auto b = WorkFor(scene_b, 4, {SamplerKind::kDdim, 10});
+    a->request.snapshot_every = 1;
+    *b_encoded_while_a_ran = false;
+    a->on_snapshot = [&, b](const Work&, int iteration, int, const Work::States&) {
+      if (iteration == 1) *b_encoded_while_a_ran = EncodedWithin(*b, prefetch ? 5000ms : 200ms);
+    };
+    auto done_a = Watch(*a), done_b = Watch(*b);
+    EXPECT_TRUE(scheduler->Submit(a).ok());
+    EXPECT_TRUE(scheduler->Submit(b).ok());
+    EXPECT_TRUE(done_a.get().ok());
+    EXPECT_TRUE(done_b.get().ok());
+    return std::pair(a->samples, b->samples);
+  };
+  bool prefetched = false, inline_encoded_early = true;
+  const auto with = run(true, &prefetched);
+  EXPECT_TRUE(prefetched);
+  EXPECT_THAT(metrics_.Render(), HasSubstr("equidiff_contexts_prefetched_total "));
+  EXPECT_THAT(metrics_.Render(), ::testing::Not(HasSubstr("equidiff_contexts_prefetched_total 0\n")));
+  const auto without = run(false, &inline_encoded_early);
+  EXPECT_FALSE(inline_encoded_early);
+  ASSERT_EQ(with.second.size(), 1u);
+  auto same = [](const std::vector<Point>& p, const std::vector<Point>& q) {
+    if (p.size() != q.size() || p.empty()) return false;
+    for (size_t t = 0; t < p.size(); ++t)
+      if (p[t].x != q[t].x || p[t].y != q[t].y) return false;
+    return true;
+  };
+  for (int s = 0; s < 4; ++s) {
+    EXPECT_TRUE(same(with.first[0][s], without.first[0][s])) << "A, sample " << s;
+    EXPECT_TRUE(same(with.second[0][s], without.second[0][s])) << "B, sample " << s;
+  }
 }
 
 }  // namespace

@@ -74,6 +74,33 @@ struct Call {
 
 }  // namespace
 
+// The server's messages (server/src/scheduler.cc, batch_runner.cc; docs/admission.md) say
+// where a call was refused; gRPC's own expiry says "Deadline Exceeded".
+FailureKind ClassifyFailure(const grpc::Status& s) {
+  const std::string& m = s.error_message();
+  const bool not_started = m.find("not started") != std::string::npos || m.find("passed while queued") != std::string::npos;
+  switch (s.error_code()) {
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return FailureKind::kRefused;
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      if (not_started) return FailureKind::kNotStarted;
+      if (m.rfind("cannot finish before the deadline", 0) == 0) return FailureKind::kRefused;
+      return FailureKind::kExpired;
+    default:
+      return FailureKind::kOther;
+  }
+}
+
+const char* FailureKindName(FailureKind k) {
+  switch (k) {
+    case FailureKind::kRefused: return "refused";
+    case FailureKind::kNotStarted: return "not_started";
+    case FailureKind::kExpired: return "expired";
+    case FailureKind::kOther: return "other";
+  }
+  return "other";
+}
+
 LoadSettings SettingsOf(const LoadOptions& o) {
   LoadSettings s;
   s.address = o.address;
@@ -123,7 +150,9 @@ LoadReport RunLoad(const LoadOptions& o) {
           report.server_context_ms += call->response.timings().context_ms();
           report.server_diffusion_ms += call->response.timings().diffusion_ms();
         } else {
-          report.error_latency_ms.push_back(std::chrono::duration<double, std::milli>(now - call->start).count());
+          const double ms = std::chrono::duration<double, std::milli>(now - call->start).count();
+          report.error_latency_ms.push_back(ms);
+          report.failure_latency_ms[ClassifyFailure(status)].push_back(ms);
         }
       }
     }
@@ -181,6 +210,22 @@ LoadReport RunLoad(const LoadOptions& o) {
   return report;
 }
 
+namespace {
+
+// {"refused": {"count": n, "latency_ms": {...}}, ...} for every kind, zero counts included.
+nlohmann::json FailuresJson(const std::map<FailureKind, std::vector<double>>& by_kind) {
+  nlohmann::json j = nlohmann::json::object();
+  for (FailureKind k : {FailureKind::kRefused, FailureKind::kNotStarted, FailureKind::kExpired, FailureKind::kOther}) {
+    const auto it = by_kind.find(k);
+    const std::vector<double> none;
+    const auto& v = it == by_kind.end() ? none : it->second;
+    j[FailureKindName(k)] = {{"count", v.size()}, {"latency_ms", LatencyJson(v)}};
+  }
+  return j;
+}
+
+}  // namespace
+
 nlohmann::json LoadReport::ToJson() const {
   const LoadSettings& st = settings;
   nlohmann::json j = {{"sent", sent}, {"completed", completed}, {"ok", ok}, {"errors", completed - ok},
@@ -188,6 +233,7 @@ nlohmann::json LoadReport::ToJson() const {
                       {"requests_per_s", completed / window_s}, {"samples_per_s", samples / window_s},
                       {"latency_ms", LatencyJson(latency_ms)}, {"latency_histogram", HistogramJson(latency_ms)},
                       {"error_latency_ms", LatencyJson(error_latency_ms)},
+                      {"failures", FailuresJson(failure_latency_ms)},
                       {"timeline", TimelineJson(completions, window_s)},
                       {"server_ms", {{"queue", server_queue_ms}, {"context", server_context_ms}, {"diffusion", server_diffusion_ms}}},
                       {"concurrency", st.concurrency}, {"rate", st.rate}};
@@ -210,7 +256,10 @@ std::string LoadReport::ToText() const {
                         l["p95"].get<double>(), l["p99"].get<double>(), l["max"].get<double>());
   absl::StrAppendFormat(&s, "server split ms (mean): queue %.1f, context %.1f, diffusion %.1f\n", server_queue_ms,
                         server_context_ms, server_diffusion_ms);
-  s += "status codes:";
+  s += "failures:";
+  for (const auto& [kind, v] : j["failures"].items())
+    absl::StrAppendFormat(&s, " %s=%d (p99 %.1f ms)", kind, v["count"].get<int>(), v["latency_ms"]["p99"].get<double>());
+  s += "\nstatus codes:";
   for (const auto& [code, n] : by_status) absl::StrAppendFormat(&s, " %s=%lld", code, static_cast<long long>(n));
   s += "\nlatency histogram (ms):\n";
   const auto& edges = j["latency_histogram"]["edges_ms"];

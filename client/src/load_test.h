@@ -41,12 +41,24 @@ struct Completion {
   int code = 0;  // grpc::StatusCode
 };
 
+// Why a failed call failed, from its status: what an overload soak must tell apart.
+enum class FailureKind {
+  kRefused,     // answered at admission, before queueing (RESOURCE_EXHAUSTED, or the server's
+                // "cannot finish before the deadline" estimate): should take milliseconds
+  kNotStarted,  // queued, then refused before any compute ("not started", "deadline passed while queued")
+  kExpired,     // admitted, and the deadline passed during its diffusion or in transit
+  kOther,
+};
+FailureKind ClassifyFailure(const grpc::Status& status);
+const char* FailureKindName(FailureKind kind);  // "refused", "not_started", "expired", "other"
+
 struct LoadReport {
   LoadSettings settings;
   int64_t sent = 0, completed = 0, ok = 0;
   std::map<std::string, int64_t> by_status;
   std::vector<double> latency_ms;  // successful requests, measured window only
   std::vector<double> error_latency_ms;  // failed ones (rejections at admission, expiries)
+  std::map<FailureKind, std::vector<double>> failure_latency_ms;  // the same, by kind
   std::vector<Completion> completions;  // every measured call, in completion order
   double window_s = 0;
   int64_t samples = 0;

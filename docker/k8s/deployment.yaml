@@ -17,7 +17,8 @@ spec:
       containers:
         - name: server
           image: equidiff-serve:latest
-          args: ["--compute_threads", "2", "--drain_seconds", "20"]
+          # Threads come from the CPU limit below (the cgroup quota), printed at start.
+          args: ["--drain_seconds", "20"]
           ports:
             - {name: grpc, containerPort: 50051}
             - {name: metrics, containerPort: 9090}
@@ -31,4 +32,4 @@ spec:
             failureThreshold: 3
           resources:
             requests: {cpu: "2", memory: "512Mi"}
-            limits: {memory: "1Gi"}
+            limits: {cpu: "2", memory: "1Gi"}

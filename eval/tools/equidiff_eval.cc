@@ -30,6 +30,8 @@ ABSL_FLAG(int, threads, 2, "engine threads");
 ABSL_FLAG(std::string, json, "", "write the results as JSON here");
 ABSL_FLAG(std::string, name, "", "label for the markdown row");
 ABSL_FLAG(int, bootstrap, 2000, "vehicle resamples for the 95 % intervals of the ratio to constant velocity");
+ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kFp32,
+          "fp32 or bf16: the denoiser's products (docs/precision.md; bf16 without AVX512-BF16 runs fp32)");
 
 using namespace equidiff;
 
@@ -41,7 +43,7 @@ static Point RotateAbout(Point p, Point c, double a) {
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("equidiff_eval --weights W --data D [--rotate] [--json out.json]");
   absl::ParseCommandLine(argc, argv);
-  auto engine = Engine::Load(absl::GetFlag(FLAGS_weights));
+  auto engine = Engine::Load(absl::GetFlag(FLAGS_weights), {absl::GetFlag(FLAGS_precision)});
   if (!engine.ok()) {
     std::fprintf(stderr, "%s\n", engine.status().ToString().c_str());
     return 1;
@@ -142,6 +144,7 @@ int main(int argc, char** argv) {
                         {"sampler", sampler_name == "ddim" ? absl::StrFormat("ddim-%d", sampler.ddim_steps) : "ddpm-200"},
                         {"rotated", absl::GetFlag(FLAGS_rotate)},
                         {"variant", VariantName(cfg.variant)},
+                        {"precision", PrecisionName((*engine)->precision())},
                         {"equidiff", model.ToJson()},
                         {"cv_last_displacement", cv_last.ToJson()},
                         {"cv_mean_velocity_1s", cv_1s.ToJson()},
@@ -175,6 +178,6 @@ int main(int argc, char** argv) {
               row("across heading: model", proto["heading_frame"]["model_cross"]).c_str(),
               row("across heading: CV", proto["heading_frame"]["cv_cross"]).c_str());
   std::printf("%s\n", row("model mean (N -> inf, estimated)", proto["averaging"]["rmse_model_mean_estimate"]).c_str());
-  std::printf("\n%zu scenes in %.1f s (%d threads)\n", n, seconds, threads);
+  std::printf("\n%zu scenes in %.1f s (%d threads, %s)\n", n, seconds, threads, PrecisionName((*engine)->precision()));
   return 0;
 }

@@ -14,11 +14,26 @@ void Product(const Matrix& w, const Matrix& in, Matrix& out, int cols) {
        static_cast<int>(out.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()), cols);
 }
 
+PackedBf16 PackMatrix(const Matrix& w) {
+  return PackedBf16(w.data(), static_cast<int>(w.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()));
+}
+
 }  // namespace
 
-Denoiser::Denoiser(const ModelParams& p, int max_rows) : p_(p), max_rows_(max_rows) {
+std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const ModelParams& p) {
+  auto w = std::make_unique<Bf16DenoiserWeights>();
+  w->lift = PackMatrix(p.lift);
+  w->out = PackMatrix(p.out);
+  for (const BlockParams& b : p.blocks)
+    w->blocks.push_back({PackMatrix(b.w_qkz), PackMatrix(b.w_o), PackMatrix(b.w_1u), PackMatrix(b.w_2)});
+  return w;
+}
+
+Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights* bf16)
+    : p_(p), bf16_(bf16), max_rows_(max_rows) {
   const ModelConfig& cfg = p.config;
   const int c = cfg.channels;
+  if (bf16_) bf16_scratch_.resize(std::max(GemmBf16ScratchSize(cfg.input_rows()), GemmBf16ScratchSize(c)));
   const int w = 2 * max_rows;
   xin_.resize(cfg.input_rows(), w);
   x_.resize(c, w);
@@ -101,6 +116,12 @@ void Denoiser::VnRelu(int cols) {
   }
 }
 
+void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols) {
+  if (wb == nullptr) return Product(w, in, out, cols);
+  GemmBf16(*wb, in.data(), static_cast<int>(in.rows()), out.data(), static_cast<int>(out.rows()), cols,
+           bf16_scratch_.data());
+}
+
 void Denoiser::Run(const DenoiseRow* rows, int count) {
   const ModelConfig& cfg = p_.config;
   const int c = cfg.channels, tf = cfg.future_len, th = cfg.history_offsets();
@@ -120,29 +141,30 @@ void Denoiser::Run(const DenoiseRow* rows, int count) {
     }
   }
   // 3. Lift.
-  Product(p_.lift, xin_, x_, w);
+  Mix(p_.lift, bf16_ ? &bf16_->lift : nullptr, xin_, x_, w);
   // 4. Blocks.
   for (int l = 0; l < static_cast<int>(p_.blocks.size()); ++l) {
     const BlockParams& blk = p_.blocks[l];
+    const Bf16DenoiserWeights::Block* bb = bf16_ ? &bf16_->blocks[l] : nullptr;
     VnLayerNorm(blk.ln1_gamma, blk.ln1_beta, w);
-    Product(blk.w_qkz, xt_, qkz_, w);
+    Mix(blk.w_qkz, bb ? &bb->w_qkz : nullptr, xt_, qkz_, w);
     Attention(blk, l, rows, count);
-    Product(blk.w_o, att_, tmp_, w);
+    Mix(blk.w_o, bb ? &bb->w_o : nullptr, att_, tmp_, w);
     for (int r = 0; r < count; ++r) {
       gate_ = rows[r].ctx->gates[l].head(c) + blk.gate.step_table.col(rows[r].k).head(c);
       x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
     }
     VnLayerNorm(blk.ln2_gamma, blk.ln2_beta, w);
-    Product(blk.w_1u, xt_, q1u_, w);
+    Mix(blk.w_1u, bb ? &bb->w_1u : nullptr, xt_, q1u_, w);
     VnRelu(w);
-    Product(blk.w_2, relu_, tmp_, w);
+    Mix(blk.w_2, bb ? &bb->w_2 : nullptr, relu_, tmp_, w);
     for (int r = 0; r < count; ++r) {
       gate_ = rows[r].ctx->gates[l].tail(c) + blk.gate.step_table.col(rows[r].k).tail(c);
       x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
     }
   }
   // 5. Output and context fusion out.
-  Product(p_.out, x_, e_, w);
+  Mix(p_.out, bf16_ ? &bf16_->out : nullptr, x_, e_, w);
   for (int r = 0; r < count; ++r) {
     const DenoiseRow& row = rows[r];
     for (int t = 0; t < tf; ++t) {

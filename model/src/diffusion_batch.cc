@@ -6,11 +6,11 @@
 
 namespace equidiff {
 
-DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows, int threads)
+DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows, int threads, const Bf16DenoiserWeights* bf16)
     : p_(p), pool_(std::max(1, threads)), slots_(max_rows) {
   const int t = std::max(1, threads);
   denoisers_.reserve(t);
-  for (int i = 0; i < t; ++i) denoisers_.emplace_back(p, max_rows);  // a part can hold every row
+  for (int i = 0; i < t; ++i) denoisers_.emplace_back(p, max_rows, bf16);  // a part can hold every row
   const int dims = 2 * p.config.future_len;
   x_.resize(dims, max_rows);
   eps_.resize(dims, max_rows);

@@ -6,15 +6,15 @@
 
 namespace equidiff {
 
-absl::StatusOr<std::unique_ptr<Engine>> Engine::Load(const std::string& path) {
+absl::StatusOr<std::unique_ptr<Engine>> Engine::Load(const std::string& path, const EngineOptions& options) {
   auto file = ReadSafetensors(path);
   if (!file.ok()) return file.status();
-  auto engine = FromFile(std::move(*file));
+  auto engine = FromFile(std::move(*file), options);
   if (!engine.ok()) return absl::Status(engine.status().code(), absl::StrCat(path, ": ", engine.status().message()));
   return engine;
 }
 
-absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file) {
+absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, const EngineOptions& options) {
   auto cfg_it = file.metadata.find("config");
   if (cfg_it == file.metadata.end())
     return absl::InvalidArgumentError("weights: __metadata__ has no 'config' entry");
@@ -27,6 +27,7 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file) {
   if (!params.ok()) return params.status();
   auto engine = std::unique_ptr<Engine>(new Engine());
   engine->params_ = std::move(*params);
+  if (ResolvePrecision(options.precision) == Precision::kBf16) engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_);
   engine->metadata_ = std::move(file.metadata);
   return engine;
 }
@@ -114,7 +115,7 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});
   }
 
-  DiffusionBatch batch(params_, max_rows, threads);
+  DiffusionBatch batch(params_, max_rows, threads, bf16_.get());
   while (!pending.empty() || batch.active() > 0) {
     while (!pending.empty() && !batch.full()) {
       batch.Add(pending.front());

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
+#include "work_encoding.h"
 
 namespace equidiff::server {
 namespace {
@@ -20,7 +21,7 @@ BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step
       index_(index),
       rate_(rate),
       finish_(std::move(finish)),
-      batch_(engine.params(), max_rows, step_threads) {}
+      batch_(engine.params(), max_rows, step_threads, engine.bf16_weights()) {}
 
 int BatchRunner::room() const {
   const int share = batch_.capacity() / (static_cast<int>(active_.size()) + 1);
@@ -62,16 +63,10 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   }
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
-  // Each agent's GRU runs once for the whole request, shared by every target it is near.
-  std::vector<TargetRef> refs;
-  for (const auto& t : w->request.targets) refs.push_back(t.ref);
-  auto contexts = engine_.EncodeTargets(w->request.agents, refs);
-  if (!contexts.ok()) return Finish(*w, contexts.status());
-  w->contexts = std::move(*contexts);
-  for (const auto& t : w->request.targets) w->noise_frames.push_back(TargetNoiseFrame(w->request.agents[t.ref.agent]));
+  // Usually done already by the scheduler's prefetch thread while the request was queued.
+  if (auto s = EnsureEncoded(engine_, clock_, *w); !s.ok()) return Finish(*w, s);
   w->samples.assign(w->request.targets.size(), std::vector<std::vector<Point>>(w->request.samples));
   w->slots.assign(w->total_rows(), -1);
-  w->context_ms = Ms(clock_.Now() - t0);
   w->diffusion_start = clock_.Now();
   active_.push_back(std::move(w));
 }
@@ -108,9 +103,15 @@ void BatchRunner::Step() {
   const auto t0 = clock_.Now();
   const int rows = batch_.active();
   batch_.Step();
-  const double seconds = std::chrono::duration<double>(clock_.Now() - t0).count();
+  const auto t1 = clock_.Now();
+  const double seconds = std::chrono::duration<double>(t1 - t0).count();
   metrics_->BatchStep(rows, seconds);
-  rate_->Observe(rows, seconds);
+  // Admission's estimates use the step's share of the loop's period: the step itself plus the
+  // work done since the previous one ended. Counting the step alone made them optimistic by
+  // the encoding and bookkeeping between steps, and admitted calls expired under overload.
+  const double between = last_step_end_ ? std::chrono::duration<double>(t0 - *last_step_end_).count() : 0.0;
+  rate_->Observe(rows, seconds + between);
+  last_step_end_ = t1;
   spdlog::trace("step: {} rows, {} requests", rows, active_.size());
   Harvest();
   Retire();

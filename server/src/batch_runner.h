@@ -8,6 +8,7 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -48,6 +49,8 @@ class BatchRunner {
   void FillRows();
   // One diffusion step, then harvest, snapshots and retirement.
   void Step();
+  // The thread found nothing to run: the time until its next step is idleness, not overhead.
+  void NoteIdle() { last_step_end_.reset(); }
   // Ends every admitted request with `status` (shutdown).
   void AbortAll(const absl::Status& status);
 
@@ -69,6 +72,9 @@ class BatchRunner {
   DiffusionBatch batch_;
   std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished
   int reported_rows_ = 0;                      // this thread's part of equidiff_active_rows
+  // End of the previous step while the thread has stayed busy: what runs between two steps
+  // (intake, encoding new requests, harvesting) slows every row, so admission counts it.
+  std::optional<Clock::time_point> last_step_end_;
 };
 
 }  // namespace equidiff::server

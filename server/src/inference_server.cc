@@ -27,8 +27,9 @@ void SetHealth(grpc::Server& server, bool serving) {
 
 absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const std::string& weights_path,
                                                                         ServerOptions options) {
-  auto engine = Engine::Load(weights_path);
+  auto engine = Engine::Load(weights_path, {options.precision});
   if (!engine.ok()) return engine.status();
+  spdlog::info("precision {} (requested {})", PrecisionName((*engine)->precision()), PrecisionName(options.precision));
   auto sha = FileSha256(weights_path);
   if (!sha.ok()) return sha.status();
   if (options.scheduler.max_batch_rows < 1) return absl::InvalidArgumentError("--max_batch_rows must be >= 1");

@@ -27,6 +27,7 @@ struct ServerOptions {
   SchedulerOptions scheduler;
   Limits limits;
   int max_message_bytes = 4 << 20;
+  Precision precision = Precision::kFp32;  // the denoiser's products (--precision; docs/precision.md)
 };
 
 class InferenceServer {

@@ -10,6 +10,7 @@
 #include "absl/flags/usage.h"
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
+#include "cpu_budget.h"
 #include "inference_server.h"
 #include "spdlog/spdlog.h"
 
@@ -24,8 +25,12 @@ ABSL_FLAG(int64_t, max_queue_work, 800000,
 ABSL_FLAG(int, max_request_rows, 2000, "most sample rows (targets x samples_per_target) in one request");
 ABSL_FLAG(bool, reject_late, true,
           "refuse (DEADLINE_EXCEEDED) at admission a call whose estimated completion is past its deadline");
-ABSL_FLAG(int, compute_threads, 1, "compute threads, each with its own batch");
-ABSL_FLAG(int, step_threads, 1, "threads splitting each batch's diffusion steps (lower latency)");
+ABSL_FLAG(int, compute_threads, 0,
+          "compute threads, each with its own batch; 0: from the CPUs this process may use (affinity and cgroup quota)");
+ABSL_FLAG(int, step_threads, 0,
+          "threads splitting each batch's diffusion steps (lower latency); 0: every usable CPU, up to 8 per batch");
+ABSL_FLAG(bool, prefetch_contexts, true,
+          "encode queued requests on their own thread while the batches step (off: on the compute thread at start)");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
@@ -35,6 +40,9 @@ ABSL_FLAG(std::string, ssl_cert, "", "PEM server certificate (chain): serve gRPC
 ABSL_FLAG(std::string, ssl_key, "", "PEM private key of --ssl_cert");
 ABSL_FLAG(std::string, ssl_client_ca, "",
           "PEM CA bundle: mutual TLS, every client must present a certificate this CA signed");
+// bf16 by default: measured within the seed-to-seed spread of fp32 and faster (docs/precision.md).
+ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
+          "fp32 or bf16: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning)");
 
 namespace {
 
@@ -63,6 +71,23 @@ void RaiseDescriptorLimit() {
     r.rlim_cur = r.rlim_max;
     setrlimit(RLIMIT_NOFILE, &r);
   }
+}
+
+// Threads from the flags, or where they are 0 from the CPUs this process may use.
+bool SetThreads(equidiff::server::SchedulerOptions* s) {
+  const auto budget = equidiff::server::ReadCpuBudget();
+  const auto split = equidiff::server::DefaultThreadSplit(budget.usable);
+  const int compute = absl::GetFlag(FLAGS_compute_threads), step = absl::GetFlag(FLAGS_step_threads);
+  if (compute < 0 || step < 0) {
+    std::fprintf(stderr, "--compute_threads %d --step_threads %d: expected 0 (automatic) or a positive count\n",
+                 compute, step);
+    return false;
+  }
+  s->compute_threads = compute > 0 ? compute : split.compute_threads;
+  s->step_threads = step > 0 ? step : split.step_threads;
+  spdlog::info("{}: --compute_threads {}{} x --step_threads {}{}", equidiff::server::Describe(budget),
+               s->compute_threads, compute > 0 ? "" : " (auto)", s->step_threads, step > 0 ? "" : " (auto)");
+  return true;
 }
 
 }  // namespace
@@ -99,11 +124,12 @@ int main(int argc, char** argv) {
   o.scheduler.max_queue_work = absl::GetFlag(FLAGS_max_queue_work);
   o.scheduler.max_request_rows = absl::GetFlag(FLAGS_max_request_rows);
   o.scheduler.reject_late = absl::GetFlag(FLAGS_reject_late);
-  o.scheduler.compute_threads = absl::GetFlag(FLAGS_compute_threads);
-  o.scheduler.step_threads = absl::GetFlag(FLAGS_step_threads);
+  o.scheduler.prefetch_contexts = absl::GetFlag(FLAGS_prefetch_contexts);
+  if (!SetThreads(&o.scheduler)) return 2;
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
+  o.precision = absl::GetFlag(FLAGS_precision);
   auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
   if (!server.ok()) {
     spdlog::critical("cannot start: {}", server.status().ToString());

@@ -73,7 +73,10 @@ std::string Metrics::Render() const {
                   stream_buffered_bytes_.load(), "\n",
                   "# HELP equidiff_stream_snapshots_dropped_total Snapshots skipped because their client was not reading.\n",
                   "# TYPE equidiff_stream_snapshots_dropped_total counter\nequidiff_stream_snapshots_dropped_total ",
-                  stream_snapshots_dropped_.load(), "\n");
+                  stream_snapshots_dropped_.load(), "\n",
+                  "# HELP equidiff_contexts_prefetched_total Requests encoded while queued, off the compute threads.\n",
+                  "# TYPE equidiff_contexts_prefetched_total counter\nequidiff_contexts_prefetched_total ",
+                  contexts_prefetched_.load(), "\n");
   return out;
 }
 

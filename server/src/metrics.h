@@ -40,6 +40,7 @@ class Metrics {
   // Bytes of stream messages built and waiting for a client to read them.
   void AddStreamBufferedBytes(int64_t delta) { stream_buffered_bytes_ += delta; }
   void StreamSnapshotDropped() { stream_snapshots_dropped_ += 1; }
+  void ContextPrefetched() { contexts_prefetched_ += 1; }
   std::string Render() const;
 
  private:
@@ -50,6 +51,7 @@ class Metrics {
   std::atomic<int> queue_depth_{0}, active_rows_{0};
   std::atomic<int64_t> stream_buffered_bytes_{0};
   std::atomic<uint64_t> stream_snapshots_dropped_{0};
+  std::atomic<uint64_t> contexts_prefetched_{0};
 };
 
 }  // namespace equidiff::server

@@ -48,6 +48,16 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeForRoom(int room, int max_c
   return out;
 }
 
+std::shared_ptr<Work> RequestQueue::ClaimForPrefetch(int window_rows) {
+  int rows = 0;
+  for (const auto& w : queue_) {
+    if (rows >= window_rows) break;
+    rows += w->total_rows();
+    if (!w->cancelled && !w->prefetch_claimed.exchange(true)) return w;
+  }
+  return nullptr;
+}
+
 std::vector<std::shared_ptr<Work>> RequestQueue::TakeAll() {
   std::vector<std::shared_ptr<Work>> out(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
   queue_.clear();

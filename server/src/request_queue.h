@@ -31,6 +31,10 @@ class RequestQueue {
   // it), at most `max_count` of them.
   std::vector<std::shared_ptr<Work>> TakeForRoom(int room, int max_count);
   std::vector<std::shared_ptr<Work>> TakeAll();
+  // The earliest queued request nobody has claimed for prefetching, among those that start
+  // within the first `window_rows` rows of the queue (encoding further ahead would only hold
+  // memory for contexts that are not needed soon); it is claimed. nullptr if none.
+  std::shared_ptr<Work> ClaimForPrefetch(int window_rows);
 
  private:
   const int max_requests_;

@@ -5,6 +5,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
+#include "work_encoding.h"
 
 namespace equidiff::server {
 
@@ -16,6 +17,7 @@ Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* me
       rate_(options.compute_threads),
       queue_(options.max_queue_size, options.max_queue_work) {
   for (int i = 0; i < std::max(1, options_.compute_threads); ++i) threads_.emplace_back([this, i] { Loop(i); });
+  if (options_.prefetch_contexts) threads_.emplace_back([this] { PrefetchLoop(); });
 }
 
 Scheduler::~Scheduler() {
@@ -25,7 +27,22 @@ Scheduler::~Scheduler() {
     stop_ = true;
   }
   work_cv_.SignalAll();
+  prefetch_cv_.SignalAll();
   for (auto& t : threads_) t.join();
+}
+
+void Scheduler::PrefetchLoop() {
+  // The requests that will start within the next two batch-fulls of every compute thread.
+  const int window = 2 * options_.max_batch_rows * std::max(1, options_.compute_threads);
+  while (true) {
+    std::shared_ptr<Work> next;
+    {
+      absl::MutexLock l(&mu_);
+      while (!stop_ && !(next = queue_.ClaimForPrefetch(window))) prefetch_cv_.Wait(&mu_);
+      if (stop_) return;
+    }
+    if (EnsureEncoded(engine_, clock_, *next).ok()) metrics_->ContextPrefetched();
+  }
 }
 
 absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
@@ -52,6 +69,7 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
     metrics_->SetQueueDepth(queue_.size());
   }
   work_cv_.Signal();
+  prefetch_cv_.Signal();
   return absl::OkStatus();
 }
 
@@ -85,6 +103,7 @@ bool Scheduler::Drain(Clock::time_point deadline) {
   const bool done = in_flight_ == 0;
   if (!done) stop_ = true;  // threads cancel their queued and active work and exit
   work_cv_.SignalAll();
+  prefetch_cv_.SignalAll();
   return done;
 }
 
@@ -118,6 +137,7 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
     for (auto& w : queue_.TakeForRoom(runner.room(), runner.max_new_requests())) in.fresh.push_back(std::move(w));
   }
   metrics_->SetQueueDepth(queue_.size());
+  if (!in.fresh.empty()) prefetch_cv_.Signal();  // the prefetch window moved
   return in;
 }
 
@@ -133,7 +153,10 @@ void Scheduler::Loop(int thread_index) {
     }
     for (auto& w : in.fresh) runner.Start(std::move(w));
     runner.FillRows();
-    if (runner.rows() == 0) continue;
+    if (runner.rows() == 0) {
+      runner.NoteIdle();
+      continue;
+    }
     runner.Step();
   }
   spdlog::debug("compute thread {} stopped", thread_index);

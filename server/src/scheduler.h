@@ -36,6 +36,9 @@ struct SchedulerOptions {
   bool reject_late = true;
   int compute_threads = 1;
   int step_threads = 1;  // threads that share each compute thread's diffusion steps
+  // Encode queued requests on a thread of their own while the batches step, instead of on the
+  // compute thread when each starts (which stalls every row of its batch meanwhile).
+  bool prefetch_contexts = true;
   const TimeSource* clock = nullptr;  // nullptr: the steady clock
 };
 
@@ -61,6 +64,7 @@ class Scheduler {
     bool stopping = false;
   };
   void Loop(int thread_index);
+  void PrefetchLoop();  // the prefetch thread: encodes queued requests, earliest first
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
@@ -75,11 +79,12 @@ class Scheduler {
   mutable absl::Mutex mu_;
   absl::CondVar work_cv_;  // a request arrived, or stop_
   absl::CondVar idle_cv_;  // in_flight_ reached 0
+  absl::CondVar prefetch_cv_;  // a request was queued or the queue moved, or stop_
   RequestQueue queue_ ABSL_GUARDED_BY(mu_);
   int in_flight_ ABSL_GUARDED_BY(mu_) = 0;  // accepted and not finished
   bool accepting_ ABSL_GUARDED_BY(mu_) = true;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
-  std::vector<std::thread> threads_;
+  std::vector<std::thread> threads_;  // compute threads, then the prefetch thread
 };
 
 }  // namespace equidiff::server

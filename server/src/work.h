@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
 #include "clock.h"
 #include "equidiff/engine.h"
 #include "prepared_request.h"
@@ -32,8 +33,15 @@ struct Work {
 
   // Filled by the scheduler.
   Schedule schedule;  // at Submit
+  // Written once by EnsureEncoded (work_encoding.h) under encoding.mu; read after it returned.
   std::vector<SceneContext> contexts;
   std::vector<Eigen::Matrix2f> noise_frames;  // per target: TargetNoiseFrame, as Engine::Run
+  struct Encoding {
+    absl::Mutex mu;  // held for the whole encoding, so a second caller waits for the first
+    bool done ABSL_GUARDED_BY(mu) = false;
+    absl::Status status ABSL_GUARDED_BY(mu);
+  } encoding;
+  std::atomic<bool> prefetch_claimed{false};  // the prefetch thread took it (or passed it over)
   std::vector<std::vector<std::vector<Point>>> samples;  // [target][sample][step], world frame
   std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
   int next_row = 0;        // rows below this have been admitted

@@ -4,9 +4,11 @@
 // rows is one GEMM. All workspaces are allocated in the constructor: Run never allocates.
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "equidiff/encoder.h"
+#include "equidiff/gemm_bf16.h"
 #include "equidiff/model_params.h"
 
 namespace equidiff {
@@ -18,9 +20,23 @@ struct DenoiseRow {
   float* eps;      // future_len x 2 output
 };
 
+// The denoiser's channel-mixing maps rounded to bf16 and packed for gemm_bf16.h, made once per
+// engine (docs/precision.md). Only these products run in bf16: the norms, the attention over the
+// memory tokens, VNReLU, the gates and the context fusion stay fp32.
+struct Bf16DenoiserWeights {
+  struct Block {
+    PackedBf16 w_qkz, w_o, w_1u, w_2;
+  };
+  PackedBf16 lift, out;
+  std::vector<Block> blocks;
+  static std::unique_ptr<const Bf16DenoiserWeights> Pack(const ModelParams& params);
+};
+
 class Denoiser {
  public:
-  Denoiser(const ModelParams& params, int max_rows);
+  // With `bf16` (which must outlive the denoiser) its products run in bf16; only pass it where
+  // CpuHasBf16() (the engine decides: precision.h). nullptr: fp32.
+  Denoiser(const ModelParams& params, int max_rows, const Bf16DenoiserWeights* bf16 = nullptr);
   int max_rows() const { return max_rows_; }
   // rows.size() <= max_rows(). Each row's result depends only on that row's inputs.
   void Run(const DenoiseRow* rows, int count);
@@ -29,9 +45,13 @@ class Denoiser {
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
   void Attention(const BlockParams& blk, int block, const DenoiseRow* rows, int count);
   void VnRelu(int cols);
+  // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
+  void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);
 
   const ModelParams& p_;
+  const Bf16DenoiserWeights* bf16_;
   int max_rows_;
+  std::vector<uint32_t> bf16_scratch_;  // one pass of activation columns as bf16 pairs
   Matrix xin_, x_, xt_, qkz_, att_, tmp_, q1u_, relu_, e_;
   Vector scores_;  // (1 + max neighbours) per head
   Vector gate_;    // C: one row's branch gate

@@ -30,7 +30,8 @@ struct RowSpec {
 class DiffusionBatch {
  public:
   // `threads` > 1 splits each step's rows across that many threads (results are unchanged).
-  DiffusionBatch(const ModelParams& params, int max_rows, int threads = 1);
+  // `bf16`: the denoiser's products in bf16 (Engine::bf16_weights(); nullptr: fp32).
+  DiffusionBatch(const ModelParams& params, int max_rows, int threads = 1, const Bf16DenoiserWeights* bf16 = nullptr);
 
   int capacity() const { return static_cast<int>(slots_.size()); }
   int active() const { return static_cast<int>(active_.size()); }

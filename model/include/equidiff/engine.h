@@ -13,6 +13,7 @@
 #include "equidiff/diffusion_batch.h"
 #include "equidiff/model_params.h"
 #include "equidiff/noise_frame.h"
+#include "equidiff/precision.h"
 #include "equidiff/scene.h"
 
 namespace equidiff {
@@ -47,13 +48,24 @@ struct JobResult {
   std::vector<std::vector<Point>> samples;
 };
 
+struct EngineOptions {
+  // The denoiser's products (precision.h). bf16 where the CPU lacks AVX512-BF16 (or
+  // EQUIDIFF_DISABLE_BF16 is set) gives an fp32 engine and one warning in the log.
+  Precision precision = Precision::kFp32;
+};
+
 class Engine {
  public:
-  static absl::StatusOr<std::unique_ptr<Engine>> Load(const std::string& weights_path);
-  static absl::StatusOr<std::unique_ptr<Engine>> FromFile(SafetensorsFile file);
+  static absl::StatusOr<std::unique_ptr<Engine>> Load(const std::string& weights_path, const EngineOptions& options = {});
+  static absl::StatusOr<std::unique_ptr<Engine>> FromFile(SafetensorsFile file, const EngineOptions& options = {});
 
   const ModelConfig& config() const { return params_.config; }
   const ModelParams& params() const { return params_; }
+  // The precision this engine runs, after the fallback.
+  Precision precision() const { return bf16_ ? Precision::kBf16 : Precision::kFp32; }
+  // For every DiffusionBatch made from this engine (nullptr for fp32): DiffusionBatch(params(),
+  // rows, threads, bf16_weights()) runs at precision().
+  const Bf16DenoiserWeights* bf16_weights() const { return bf16_.get(); }
   const std::map<std::string, std::string>& metadata() const { return metadata_; }
 
   absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
@@ -72,6 +84,7 @@ class Engine {
 
  private:
   ModelParams params_;
+  std::unique_ptr<const Bf16DenoiserWeights> bf16_;  // packed once, shared by every batch
   std::map<std::string, std::string> metadata_;
 };
 

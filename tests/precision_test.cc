@@ -1,0 +1,331 @@
+// The bf16 path (docs/precision.md): the kernel against a double-precision sum of the same
+// bf16-rounded inputs; bit-identical batching within bf16 (a row alone and anywhere in a
+// 1280-row batch); bf16 close to fp32 on the shipped weights; the fp32 fallback and its log
+// line; --precision refused when it is neither fp32 nor bf16. Tests that need AVX512-BF16 skip,
+// saying so, only where the CPU lacks it.
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <sstream>
+
+#include "equidiff/gemm_bf16.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "spdlog/sinks/ostream_sink.h"
+#include "spdlog/spdlog.h"
+#include "support/test_scenes.h"
+
+// Counts malloc calls while g_counting is set (malloc is wrapped at link time), as batching_test.
+extern "C" void* __real_malloc(size_t size);
+static std::atomic<bool> g_counting{false};
+static std::atomic<long> g_mallocs{0};
+extern "C" void* __wrap_malloc(size_t size) {
+  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __real_malloc(size);
+}
+
+namespace equidiff {
+namespace {
+
+using ::testing::HasSubstr;
+
+#define REQUIRE_BF16()                                                                                       \
+  do {                                                                                                       \
+    if (!CpuHasBf16()) GTEST_SKIP() << "this CPU has no AVX512-BF16: the bf16 kernel cannot run here";       \
+    unsetenv("EQUIDIFF_DISABLE_BF16");                                                                       \
+  } while (0)
+
+std::unique_ptr<Engine> LoadShipped(Precision p) {
+  auto engine = Engine::Load(EQUIDIFF_SHIPPED_WEIGHTS, {p});
+  EXPECT_TRUE(engine.ok()) << engine.status();
+  return engine.ok() ? std::move(*engine) : nullptr;
+}
+
+bool SameBits(const float* a, const float* b, int n) { return std::memcmp(a, b, sizeof(float) * n) == 0; }
+
+// ---- the kernel ----
+
+// C = W B computed in double from the bf16-rounded W and B, with sum |W B| per element: the
+// kernel's products of bf16 values are exact in fp32, so it may differ only by fp32
+// accumulation, at most k * 2^-24 * sum |terms| (two roundings per pair, k / 2 pairs).
+struct Reference {
+  Eigen::MatrixXd c, abs;
+};
+
+Reference RoundedProduct(const Eigen::MatrixXf& w, const Eigen::MatrixXf& b) {
+  auto round = [](const Eigen::MatrixXf& m) {
+    return m.unaryExpr([](float x) { return static_cast<double>(FromBf16(ToBf16(x))); }).eval();
+  };
+  const Eigen::MatrixXd wr = round(w), br = round(b);
+  return {wr * br, wr.cwiseAbs() * br.cwiseAbs()};
+}
+
+TEST(GemmBf16Test, MatchesDoubleSumOfTheRoundedInputs) {
+  REQUIRE_BF16();
+  std::mt19937 gen(5);
+  std::normal_distribution<float> n(0, 1);
+  // The denoiser's shapes (lift 128 x 39, out 25 x 128, qkz 384 x 128) and odd edge cases.
+  const int shapes[][3] = {{128, 39, 2}, {25, 128, 40}, {384, 128, 98}, {7, 3, 5}, {16, 1, 1}, {33, 64, 13}};
+  for (const auto& s : shapes) {
+    const int m = s[0], k = s[1], cols = s[2];
+    const Eigen::MatrixXf w = Eigen::MatrixXf::NullaryExpr(m, k, [&] { return n(gen); });
+    const Eigen::MatrixXf b = Eigen::MatrixXf::NullaryExpr(k, cols, [&] { return n(gen); });
+    Eigen::MatrixXf c = Eigen::MatrixXf::Constant(m, cols, NAN);
+    const PackedBf16 packed(w.data(), m, m, k);
+    std::vector<uint32_t> scratch(GemmBf16ScratchSize(k));
+    GemmBf16(packed, b.data(), k, c.data(), m, cols, scratch.data());
+    const Reference ref = RoundedProduct(w, b);
+    for (int j = 0; j < cols; ++j)
+      for (int i = 0; i < m; ++i)
+        ASSERT_LE(std::abs(c(i, j) - ref.c(i, j)), k * std::ldexp(1.0, -24) * ref.abs(i, j) + 1e-30)
+            << m << " x " << k << " x " << cols << " at (" << i << ", " << j << ")";
+  }
+}
+
+TEST(GemmBf16Test, AColumnsResultDoesNotDependOnItsPlaceOrTheProductsWidth) {
+  REQUIRE_BF16();
+  std::mt19937 gen(6);
+  std::normal_distribution<float> n(0, 1);
+  const int m = 384, k = 128, wide = 2560;  // qkz's shape; 1280 sample rows
+  const Eigen::MatrixXf w = Eigen::MatrixXf::NullaryExpr(m, k, [&] { return n(gen); });
+  const Eigen::MatrixXf b = Eigen::MatrixXf::NullaryExpr(k, wide, [&] { return n(gen); });
+  const PackedBf16 packed(w.data(), m, m, k);
+  std::vector<uint32_t> scratch(GemmBf16ScratchSize(k));
+  Eigen::MatrixXf all(m, wide);
+  GemmBf16(packed, b.data(), k, all.data(), m, wide, scratch.data());
+  for (int j : {0, 1, 5, 6, 47, 48, 1001, wide - 1}) {
+    Eigen::VectorXf alone(m);
+    GemmBf16(packed, b.col(j).data(), k, alone.data(), m, 1, scratch.data());
+    EXPECT_TRUE(SameBits(alone.data(), all.col(j).data(), m)) << "column " << j;
+  }
+}
+
+// ---- the denoiser on the shipped weights ----
+
+struct Rows {
+  std::vector<SceneContext> ctx;
+  std::vector<std::vector<float>> y, eps;
+  std::vector<int> k;
+};
+
+// `count` rows over 20-row scenes, N(0, 1) inputs (what x_k is at large k), steps spread over 0..199.
+Rows MakeRows(const Engine& engine, int count, unsigned seed) {
+  std::mt19937 gen(seed);
+  std::normal_distribution<float> n(0, 1);
+  Rows r;
+  const int dims = 2 * engine.config().future_len;
+  for (int s = 0; s < (count + 19) / 20; ++s) r.ctx.push_back(*engine.Encode(testing::RandomScene(gen, s % 12)));
+  for (int i = 0; i < count; ++i) {
+    r.y.emplace_back(dims);
+    for (float& v : r.y.back()) v = n(gen);
+    r.eps.emplace_back(dims, NAN);
+    r.k.push_back(static_cast<int>(gen() % engine.config().diffusion_steps));
+  }
+  return r;
+}
+
+// Runs rows [0, count) of `r` through one Denoiser call, row `at` of the batch being row `row`.
+void RunDenoiser(const Engine& engine, Rows& r, int count, int row = -1, int at = -1) {
+  std::vector<DenoiseRow> rows;
+  for (int i = 0; i < count; ++i) rows.push_back({&r.ctx[i / 20], r.k[i], r.y[i].data(), r.eps[i].data()});
+  if (at >= 0) std::swap(rows[at], rows[row]);
+  Denoiser d(engine.params(), count, engine.bf16_weights());
+  d.Run(rows.data(), count);
+}
+
+TEST(PrecisionTest, Bf16RowIsBitIdenticalAloneAndAnywhereInA1280RowBatch) {
+  REQUIRE_BF16();
+  auto engine = LoadShipped(Precision::kBf16);
+  ASSERT_NE(engine, nullptr);
+  ASSERT_EQ(engine->precision(), Precision::kBf16);
+  Rows r = MakeRows(*engine, 1280, 11);
+  const int dims = 2 * engine->config().future_len;
+  for (int row : {0, 7, 333}) {
+    Rows alone = r;
+    std::swap(alone.y[0], alone.y[row]);  // the row alone: its own scene, step and input, batch of 1
+    std::swap(alone.k[0], alone.k[row]);
+    alone.ctx[0] = r.ctx[row / 20];
+    RunDenoiser(*engine, alone, 1);
+    for (int at : {0, 1, 639, 1279}) {
+      Rows batch = r;
+      RunDenoiser(*engine, batch, 1280, row, at);
+      EXPECT_TRUE(SameBits(alone.eps[0].data(), batch.eps[row].data(), dims)) << "row " << row << " at " << at;
+    }
+  }
+}
+
+TEST(PrecisionTest, Bf16SamplesAreBitIdenticalAloneAndInMixedBatches) {
+  REQUIRE_BF16();
+  auto engine = LoadShipped(Precision::kBf16);
+  ASSERT_NE(engine, nullptr);
+  ASSERT_EQ(engine->precision(), Precision::kBf16);
+  std::mt19937 gen(3);
+  std::vector<SampleJob> jobs;
+  for (int j = 0; j < 5; ++j) {
+    SampleJob job;
+    job.scene = testing::RandomScene(gen, 2 * j, {50.0 * j, 10.0 * j});
+    job.num_samples = 3 + j;
+    job.seed = 40 + j;
+    job.sampler = j % 2 ? SamplerSpec{SamplerKind::kDdim, 10 + 5 * j} : SamplerSpec{SamplerKind::kDdim, 50};
+    jobs.push_back(job);
+  }
+  auto mixed = engine->Run(jobs, 7), wide = engine->Run(jobs, 64), threaded = engine->Run(jobs, 64, 2);
+  ASSERT_TRUE(mixed.ok() && wide.ok() && threaded.ok());
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    auto alone = engine->Run({jobs[j]}, 1);
+    ASSERT_TRUE(alone.ok());
+    for (size_t s = 0; s < (*alone)[0].samples.size(); ++s)
+      for (const auto* other : {&*mixed, &*wide, &*threaded}) {
+        const auto& a = (*alone)[0].samples[s];
+        const auto& b = (*other)[j].samples[s];
+        ASSERT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(Point) * a.size())) << "job " << j << " sample " << s;
+      }
+  }
+}
+
+TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
+  REQUIRE_BF16();
+  auto engine = LoadShipped(Precision::kBf16);
+  ASSERT_NE(engine, nullptr);
+  ASSERT_EQ(engine->precision(), Precision::kBf16);
+  std::mt19937 gen(9);
+  auto ctx = engine->Encode(testing::RandomScene(gen, 6));
+  ASSERT_TRUE(ctx.ok());
+  Schedule ddim = *DdimSchedule(engine->config(), 20);
+  DiffusionBatch batch(engine->params(), 60, 2, engine->bf16_weights());
+  for (int i = 0; i < 60; ++i) batch.Add({&*ctx, &ddim, 1, static_cast<uint64_t>(i), nullptr, 0});
+  batch.Step();
+  g_mallocs = 0;
+  g_counting = true;
+  for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
+  g_counting = false;
+  EXPECT_EQ(g_mallocs.load(), 0);
+  EXPECT_EQ(batch.finished().size(), 60u);
+}
+
+// Tolerance: bf16 keeps 8 significant bits, a relative rounding of at most 2^-9 = 0.2 % per
+// operand. Rounding both operands of a k = 128 dot product with random-signed errors gives about
+// 2^-9 / sqrt(3) * sqrt(2) = 0.16 % of the terms' root sum of squares, and 18 products in
+// sequence (lift, 4 x 4 per block, out) add up through the residual stream. Measured on these
+// rows: 0.33 % relative RMS, 2.6 % of the output's RMS at the worst element (docs/precision.md).
+// The bounds, 1.5 % and 8 %, leave a factor of 3 to 4.5 for other weights and compilers; a wrong
+// pair order, a lost k-pair or a mis-packed W is off by tens of per cent, far outside them.
+TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
+  REQUIRE_BF16();
+  auto fp32 = LoadShipped(Precision::kFp32);
+  auto bf16 = LoadShipped(Precision::kBf16);
+  ASSERT_TRUE(fp32 && bf16);
+  ASSERT_EQ(bf16->precision(), Precision::kBf16);
+  Rows a = MakeRows(*fp32, 400, 21), b = a;
+  RunDenoiser(*fp32, a, 400);
+  RunDenoiser(*bf16, b, 400);
+  double diff2 = 0, ref2 = 0, worst = 0;
+  long n = 0;
+  for (size_t i = 0; i < a.eps.size(); ++i)
+    for (size_t t = 0; t < a.eps[i].size(); ++t) {
+      const double d = b.eps[i][t] - a.eps[i][t];
+      diff2 += d * d;
+      ref2 += a.eps[i][t] * a.eps[i][t];
+      worst = std::max(worst, std::abs(d));
+      ++n;
+    }
+  const double rel = std::sqrt(diff2 / ref2), worst_rel = worst / std::sqrt(ref2 / n);
+  std::printf("bf16 vs fp32 eps: relative RMS %.4f, worst element %.4f of the output's RMS\n", rel, worst_rel);
+  EXPECT_GT(rel, 0.0);  // it really ran in bf16
+  EXPECT_LT(rel, 0.015);
+  EXPECT_LT(worst_rel, 0.08);
+}
+
+// ---- fallback and flags ----
+
+// Captures what spdlog's default logger writes while alive.
+class LogCapture {
+ public:
+  LogCapture() : previous_(spdlog::default_logger()) {
+    spdlog::set_default_logger(std::make_shared<spdlog::logger>("capture", std::make_shared<spdlog::sinks::ostream_sink_mt>(out_)));
+  }
+  ~LogCapture() { spdlog::set_default_logger(previous_); }
+  std::string text() const { return out_.str(); }
+
+ private:
+  std::ostringstream out_;
+  std::shared_ptr<spdlog::logger> previous_;
+};
+
+TEST(PrecisionTest, Bf16FallsBackToFp32WithOneLogLineWhenDisabled) {
+  setenv("EQUIDIFF_DISABLE_BF16", "1", 1);
+  std::string log;
+  std::unique_ptr<Engine> fallback;
+  {
+    LogCapture capture;
+    fallback = LoadShipped(Precision::kBf16);
+    log = capture.text();
+  }
+  unsetenv("EQUIDIFF_DISABLE_BF16");
+  ASSERT_NE(fallback, nullptr);
+  EXPECT_EQ(fallback->precision(), Precision::kFp32);
+  EXPECT_EQ(fallback->bf16_weights(), nullptr);
+  EXPECT_THAT(log, HasSubstr("bf16 requested"));
+  EXPECT_THAT(log, HasSubstr("using fp32"));
+  EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 1) << log;
+  // The fallback is the fp32 engine: the same bits.
+  auto fp32 = LoadShipped(Precision::kFp32);
+  ASSERT_NE(fp32, nullptr);
+  Rows a = MakeRows(*fp32, 40, 31), b = a;
+  RunDenoiser(*fp32, a, 40);
+  RunDenoiser(*fallback, b, 40);
+  for (size_t i = 0; i < a.eps.size(); ++i) EXPECT_TRUE(SameBits(a.eps[i].data(), b.eps[i].data(), a.eps[i].size()));
+}
+
+TEST(PrecisionTest, Fp32EngineLogsNothingAndRequestedPrecisionIsKept) {
+  LogCapture capture;
+  auto fp32 = LoadShipped(Precision::kFp32);
+  ASSERT_NE(fp32, nullptr);
+  EXPECT_EQ(fp32->precision(), Precision::kFp32);
+  EXPECT_EQ(capture.text(), "");
+  if (Bf16Available()) EXPECT_EQ(ResolvePrecision(Precision::kBf16), Precision::kBf16);
+  else EXPECT_EQ(ResolvePrecision(Precision::kBf16), Precision::kFp32);
+}
+
+TEST(PrecisionTest, ParsesOnlyFp32AndBf16) {
+  EXPECT_EQ(*ParsePrecision("fp32"), Precision::kFp32);
+  EXPECT_EQ(*ParsePrecision("bf16"), Precision::kBf16);
+  for (const char* bad : {"", "fp16", "BF16", "bf16 ", "float"}) {
+    auto p = ParsePrecision(bad);
+    ASSERT_FALSE(p.ok()) << bad;
+    EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(p.status().message()), HasSubstr("expected fp32 or bf16"));
+  }
+  EXPECT_STREQ(PrecisionName(Precision::kBf16), "bf16");
+  EXPECT_EQ(AbslUnparseFlag(Precision::kFp32), "fp32");
+}
+
+// Runs `command` (stderr into stdout); returns the exit status and sets *out.
+int Shell(const std::string& command, std::string* out) {
+  FILE* f = popen((command + " 2>&1").c_str(), "r");
+  if (f == nullptr) return -1;
+  char buf[4096];
+  size_t got;
+  while ((got = fread(buf, 1, sizeof buf, f)) > 0) out->append(buf, got);
+  const int status = pclose(f);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(PrecisionTest, ToolsRefuseAnInvalidPrecisionNamingTheFlag) {
+  for (const char* bin : {EQUIDIFF_SERVER_BIN, EQUIDIFF_EVAL_BIN}) {
+    std::string out;
+    const int rc = Shell(std::string(bin) + " --precision=fp16", &out);
+    EXPECT_NE(rc, 0) << bin;
+    EXPECT_THAT(out, HasSubstr("'precision'")) << bin;
+    EXPECT_THAT(out, HasSubstr("expected fp32 or bf16")) << bin;
+  }
+}
+
+}  // namespace
+}  // namespace equidiff
