@@ -24,7 +24,10 @@ def ratio_cell(ev, h=4, interval=True):
 EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US-101 by vehicle id over all 15 minutes, "
                                    "and simulated traffic; never saw I-80)"),
               ("finetune_i80_c128", "C = 128: the previous weights fine-tuned on both train parts with every lever of "
-                                    "lever 5 (training/configs/protocol/finetune_i80_c128.json)"))
+                                    "lever 5 (training/configs/protocol/finetune_i80_c128.json)"),
+              ("scratch_c128", "C = 128 from scratch on both train parts with every lever of lever 5, 8,500 steps, "
+                               "validation-selected (training/configs/protocol/ship_c128.json, stopped at step 8,500): "
+                               "never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
