@@ -16,6 +16,7 @@ add_library(equidiff_model
   src/encoder.cc
   src/denoiser.cc
   src/gemm.cc
+  src/attention_kernels.cc
   src/gemm_bf16.cc
   src/precision.cc
   src/schedule.cc

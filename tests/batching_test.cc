@@ -134,9 +134,9 @@ TEST(BatchingTest, SharedAgentEncodingGivesEachTargetsOwnContextBitForBit) {
     EXPECT_TRUE(SameBits(x.c, alone->c)) << "target " << t;
     EXPECT_TRUE(SameBits(x.history, alone->history)) << "target " << t;
     EXPECT_TRUE(SameBits(x.fuse_in, alone->fuse_in) && SameBits(x.fuse_out, alone->fuse_out)) << "target " << t;
-    for (size_t b = 0; b < x.mem_k.size(); ++b) {
+    for (size_t b = 0; b < x.mem_kt.size(); ++b) {
       EXPECT_TRUE(SameBits(x.gates[b], alone->gates[b])) << "target " << t << " block " << b;
-      EXPECT_TRUE(SameBits(x.mem_k[b], alone->mem_k[b])) << "target " << t << " block " << b;
+      EXPECT_TRUE(SameBits(x.mem_kt[b], alone->mem_kt[b])) << "target " << t << " block " << b;
       EXPECT_TRUE(SameBits(x.mem_z[b], alone->mem_z[b])) << "target " << t << " block " << b;
     }
   }

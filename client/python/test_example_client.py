@@ -16,8 +16,14 @@ def main(server, stubs, weights, scene_path):
     proc = subprocess.Popen([server, "--weights", weights, "--address", "127.0.0.1:0", "--metrics_address", "",
                              "--log_level", "warn"], stdout=subprocess.PIPE, text=True)
     try:
-        line = proc.stdout.readline()
-        assert line.startswith("listening on port"), line
+        # Log lines (e.g. bf16 falling back to fp32 on a CPU without AVX512-BF16) can come first.
+        seen = []
+        for line in proc.stdout:
+            if line.startswith("listening on port"):
+                break
+            seen.append(line)
+        else:
+            raise AssertionError(f"server did not start: {seen!r}")
         address = "127.0.0.1:" + line.split()[-1]
         with open(scene_path) as f:
             scene = json.load(f)

@@ -2,6 +2,8 @@
 
 #include "equidiff/gemm.h"
 
+#include "attention_kernels.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -71,26 +73,28 @@ void Denoiser::VnLayerNorm(const Vector& gamma, const Vector& beta, int cols) {
 }
 
 // att_ = concat_h sum_s softmax_s(<Q_h, K_sh>_F / sqrt(2C/H)) Z_sh over s = self + neighbours.
-void Denoiser::Attention(const BlockParams&, int block, const DenoiseRow* rows, int count) {
+// The products run in attention_kernels (per instruction set); the softmax here.
+void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
   const int c = p_.config.channels, heads = p_.config.heads, g = c / heads;
   const float scale = 1.0f / std::sqrt(2.0f * g);
+  const long ld = qkz_.rows();
   for (int r = 0; r < count; ++r) {
     const SceneContext& ctx = *rows[r].ctx;
     const int n = ctx.num_neighbours;
-    const Matrix& mk = ctx.mem_k[block];
-    const Matrix& mz = ctx.mem_z[block];
+    const float* kt = ctx.mem_kt[block].data();  // n x 2c, token-major
+    const float* z = ctx.mem_z[block].data();    // c x 2n
+    const float* qx = qkz_.data() + 2 * r * ld;
+    const float* qy = qx + ld;
+    float* ox = att_.data() + 2 * r * att_.rows();
+    float* oy = ox + att_.rows();
+    auto weights = scores_.head(n + 1);
     for (int h = 0; h < heads; ++h) {
-      auto q = qkz_.block(h * g, 2 * r, g, 2);
-      auto k_self = qkz_.block(c + h * g, 2 * r, g, 2);
-      auto z_self = qkz_.block(2 * c + h * g, 2 * r, g, 2);
-      scores_[0] = q.cwiseProduct(k_self).sum() * scale;
-      for (int j = 0; j < n; ++j) scores_[1 + j] = q.cwiseProduct(mk.block(h * g, 2 * j, g, 2)).sum() * scale;
-      const float mx = scores_.head(n + 1).maxCoeff();
-      scores_.head(n + 1) = (scores_.head(n + 1).array() - mx).exp();
-      const float inv_sum = 1.0f / scores_.head(n + 1).sum();
-      auto out = att_.block(h * g, 2 * r, g, 2);
-      out = z_self * (scores_[0] * inv_sum);
-      for (int j = 0; j < n; ++j) out += mz.block(h * g, 2 * j, g, 2) * (scores_[1 + j] * inv_sum);
+      const int o = h * g;
+      HeadScores({qx + o, qy + o, qx + c + o, qy + c + o, kt + static_cast<long>(o) * n,
+                  kt + static_cast<long>(c + o) * n, g, n, scale, scores_.data()});
+      weights = (weights.array() - weights.maxCoeff()).exp();
+      weights *= 1.0f / weights.sum();
+      HeadValues({scores_.data(), qx + 2 * c + o, qy + 2 * c + o, z + o, c, g, n, ox + o, oy + o});
     }
   }
 }
@@ -148,7 +152,7 @@ void Denoiser::Run(const DenoiseRow* rows, int count) {
     const Bf16DenoiserWeights::Block* bb = bf16_ ? &bf16_->blocks[l] : nullptr;
     VnLayerNorm(blk.ln1_gamma, blk.ln1_beta, w);
     Mix(blk.w_qkz, bb ? &bb->w_qkz : nullptr, xt_, qkz_, w);
-    Attention(blk, l, rows, count);
+    Attention(l, rows, count);
     Mix(blk.w_o, bb ? &bb->w_o : nullptr, att_, tmp_, w);
     for (int r = 0; r < count; ++r) {
       gate_ = rows[r].ctx->gates[l].head(c) + blk.gate.step_table.col(rows[r].k).head(c);

@@ -46,6 +46,16 @@ Motion ComputeMotion(const std::vector<Point>& track, const ModelConfig& cfg) {
 
 float Sigmoid(float x) { return 1.0f / (1.0f + std::exp(-x)); }
 
+// C x 2N keys (token j in columns 2j, 2j+1) to the token-major N x 2C layout of SceneContext::mem_kt.
+Matrix TokenMajor(const Matrix& keys) {
+  const int c = static_cast<int>(keys.rows()), n = static_cast<int>(keys.cols()) / 2;
+  Matrix out(n, 2 * c);
+  for (int d = 0; d < 2; ++d)
+    for (int i = 0; i < c; ++i)
+      for (int j = 0; j < n; ++j) out(j, d * c + i) = keys(i, 2 * j + d);
+  return out;
+}
+
 // C = A B on the fixed-order kernel (B and C have an even number of columns).
 void FixedOrderProduct(const Matrix& a, const Matrix& b, Matrix& c) {
   Gemm(a.data(), static_cast<int>(a.rows()), b.data(), static_cast<int>(b.rows()), c.data(),
@@ -183,7 +193,7 @@ SceneContext AssembleContext(const ModelParams& p, const Scene& scene, const Age
     mem.middleCols(2 * j, 2).noalias() = p.mem_proj * (gate.asDiagonal() * f);
   }
   for (const auto& blk : p.blocks) {
-    ctx.mem_k.push_back(blk.w_k * mem);
+    ctx.mem_kt.push_back(TokenMajor(blk.w_k * mem));
     ctx.mem_z.push_back(blk.w_z * mem);
   }
   return ctx;

@@ -1,19 +1,21 @@
 #include "equidiff/gemm.h"
 
+#include "cpu_dispatch.h"
+
 namespace equidiff {
 namespace {
 
-constexpr int kRowBlock = 32;  // rows of C accumulated in registers per column group
-constexpr int kCols = 4;       // columns per group
+constexpr int kCols = 4;  // columns per group
 
-// Up to kRows rows of C for four columns, given by pointers. The k loop runs in order and every
+// Up to kRows rows of C for four columns, given by pointers (kRows = the row block, or kRowBlock + 1
+// for a partial block of `rows` rows). The k loop runs in order and every
 // element has its own accumulator, so each element's sum has the same order in every call.
 // Every column goes through this one block (a last pair is passed twice), so the compiler's
 // choice of fused multiply-adds is the same for every column wherever it sits in the product;
 // a separate two-column block was measured to round differently. Four columns give eight
 // independent accumulators per k on AVX-512 (a pair was latency bound) and halve A's loads.
-template <int kRows>
-inline void Block(const float* a, int lda, const float* const* b, float* const* c, int rows, int k) {
+template <int kRowBlock, int kRows>
+__attribute__((always_inline)) inline void Block(const float* a, int lda, const float* const* b, float* const* c, int rows, int k) {
   float acc[kCols][kRows] = {};
   for (int p = 0; p < k; ++p) {
     const float* ap = a + static_cast<long>(p) * lda;
@@ -29,10 +31,13 @@ inline void Block(const float* a, int lda, const float* const* b, float* const* 
     for (int i = 0; i < rows; ++i) c[j][i] = acc[j][i];
 }
 
-}  // namespace
-
-__attribute__((target_clones("avx512f", "arch=haswell", "default")))
-void Gemm(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
+// The product for one row block: kRowBlock rows x kCols columns of accumulators must fit the
+// vector registers, or the compiler spills them: on an AVX2-only EPYC the AVX-512 block of 32 rows
+// (16 ymm accumulators in 16 registers) made a 20-row denoiser step 2.0x slower than this one. The block size changes which elements share a pass, never an element's order of
+// summation, so every instruction set keeps batching bit-identical. Always inlined: an out-of-line
+// copy would be compiled for the baseline instruction set, not the calling clone's.
+template <int kRowBlock>
+__attribute__((always_inline)) inline void GemmBlocked(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
   for (int j = 0; j < n; j += kCols) {
     // A last pair of columns (n is even) fills the group twice; both copies write equal values.
     const int j2 = j + 2 < n ? j + 2 : j;
@@ -44,13 +49,37 @@ void Gemm(const float* a, int lda, const float* b, int ldb, float* c, int ldc, i
     for (; i + kRowBlock <= m; i += kRowBlock) {
       const float* bi[kCols] = {bs[0], bs[1], bs[2], bs[3]};
       float* ci[kCols] = {cs[0] + i, cs[1] + i, cs[2] + i, cs[3] + i};
-      Block<kRowBlock>(a + i, lda, bi, ci, kRowBlock, k);
+      Block<kRowBlock, kRowBlock>(a + i, lda, bi, ci, kRowBlock, k);
     }
     if (i < m) {
       float* ci[kCols] = {cs[0] + i, cs[1] + i, cs[2] + i, cs[3] + i};
-      Block<kRowBlock + 1>(a + i, lda, bs, ci, m - i, k);
+      Block<kRowBlock, kRowBlock + 1>(a + i, lda, bs, ci, m - i, k);
     }
   }
+}
+
+// One version per instruction set, each with the row block that fills its registers: 32 zmm on
+// AVX-512 (2 vectors x 4 columns = 8 accumulators of 16 floats), 16 ymm on AVX2 (2 x 4 of 8
+// floats), 16 xmm on SSE2 (2 x 4 of 4 floats).
+__attribute__((target("avx512f"))) void GemmAvx512(const float* a, int lda, const float* b, int ldb, float* c,
+                                                   int ldc, int m, int k, int n) {
+  GemmBlocked<32>(a, lda, b, ldb, c, ldc, m, k, n);
+}
+__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int lda, const float* b, int ldb, float* c,
+                                                  int ldc, int m, int k, int n) {
+  GemmBlocked<16>(a, lda, b, ldb, c, ldc, m, k, n);
+}
+void GemmBaseline(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
+  GemmBlocked<8>(a, lda, b, ldb, c, ldc, m, k, n);
+}
+
+using GemmFn = void (*)(const float*, int, const float*, int, float*, int, int, int, int);
+
+}  // namespace
+
+void Gemm(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
+  static const GemmFn kernel = PickForCpu<GemmFn>(GemmAvx512, GemmAvx2, GemmBaseline);
+  kernel(a, lda, b, ldb, c, ldc, m, k, n);
 }
 
 }  // namespace equidiff

@@ -22,11 +22,22 @@ def start_server(extra_args=()):
     proc = subprocess.Popen([_env("EQUIDIFF_SERVER"), "--weights", _env("EQUIDIFF_WEIGHTS"), "--address", "127.0.0.1:0",
                              "--metrics_address", "", "--log_level", "warn", *extra_args],
                             stdout=subprocess.PIPE, text=True)
-    line = proc.stdout.readline()
-    if not line.startswith("listening on port"):
+    port, seen = read_port(proc)
+    if port is None:
         proc.kill()
-        pytest.fail(f"server did not start: {line!r}")
-    return proc, "127.0.0.1:" + line.split()[-1]
+        pytest.fail(f"server did not start: {seen!r}")
+    return proc, f"127.0.0.1:{port}"
+
+
+def read_port(proc):
+    """The port of the server's "listening on port N" line, and the lines before it. Log lines can
+    come first (a warning such as bf16 falling back to fp32 on a CPU without AVX512-BF16)."""
+    seen = []
+    for line in proc.stdout:
+        if line.startswith("listening on port"):
+            return int(line.split()[-1]), seen
+        seen.append(line)
+    return None, seen
 
 
 def stop_server(proc):

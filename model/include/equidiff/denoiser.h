@@ -43,7 +43,7 @@ class Denoiser {
 
  private:
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
-  void Attention(const BlockParams& blk, int block, const DenoiseRow* rows, int count);
+  void Attention(int block, const DenoiseRow* rows, int count);
   void VnRelu(int cols);
   // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
   void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);

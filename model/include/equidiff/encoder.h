@@ -19,7 +19,10 @@ struct SceneContext {
   // Scene halves of the (context, step) linear maps: W_context c.
   Vector fuse_in, fuse_out;
   std::vector<Vector> gates;        // per block, 2C
-  std::vector<Matrix> mem_k, mem_z; // per block, C x 2N (token j in columns 2j, 2j+1)
+  // Per block, the memory tokens' keys and values. Keys are token-major, N x 2C (column d*C + i:
+  // component d of channel i for every token), so each token's score is its own vector lane;
+  // values are C x 2N (token j in columns 2j, 2j+1), so a weighted sum runs down channels.
+  std::vector<Matrix> mem_kt, mem_z;
 };
 
 // What the encoder computes from one vehicle's history alone: its motion offsets and its GRU

@@ -4,7 +4,7 @@
 // bit-identical whether it is computed alone or in a batch of 1280 rows. OpenBLAS does not
 // give that: measured here, a column's result changed with its position in the product, even
 // with every call padded to the same 64-column shape. The kernel is compiled for several
-// instruction sets and picked at run time (GCC target_clones), so binaries stay portable.
+// instruction sets (AVX-512, AVX2 + FMA, baseline) and picked at run time, so binaries stay portable.
 #pragma once
 
 namespace equidiff {
