@@ -17,6 +17,7 @@ add_library(equidiff_model
   src/denoiser.cc
   src/gemm.cc
   src/attention_kernels.cc
+  src/kernel_isa.cc
   src/gemm_bf16.cc
   src/precision.cc
   src/schedule.cc

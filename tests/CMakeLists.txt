@@ -17,6 +17,16 @@ equidiff_test(parity_test)
 equidiff_test(batching_test)
 # Counts malloc calls made from our code (Eigen included) during the diffusion loop.
 target_link_options(batching_test PRIVATE -Wl,--wrap=malloc)
+# Every instruction-set version of the fp32 kernels (equidiff/kernel_isa.h), not only the one this
+# CPU picks: parity with PyTorch, equivariance and bit-identical batching again under each lower
+# level. On a CPU without a level the run uses the best it has (and batching_test's
+# KernelIsa test says so by skipping).
+foreach(isa avx2 baseline)
+  foreach(t parity_test equivariance_test batching_test)
+    add_test(NAME ${t}_${isa}_kernels COMMAND ${t})
+    set_tests_properties(${t}_${isa}_kernels PROPERTIES ENVIRONMENT "EQUIDIFF_KERNELS=${isa}")
+  endforeach()
+endforeach()
 # The bf16 path (docs/precision.md): kernel, batching within bf16, bf16 vs fp32, fallback, flags.
 equidiff_test(precision_test)
 target_link_libraries(precision_test PRIVATE spdlog::spdlog)
@@ -179,7 +189,7 @@ function(equidiff_help_test target flags)
     COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
 endfunction()
 equidiff_help_test(equidiff_server
-  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts")
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin")
 equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
 equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name,precision")

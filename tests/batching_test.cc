@@ -5,7 +5,9 @@
 #include <atomic>
 #include <cstdlib>
 #include <random>
+#include <string>
 
+#include "equidiff/kernel_isa.h"
 #include "gtest/gtest.h"
 #include "support/test_scenes.h"
 
@@ -31,6 +33,19 @@ bool BitEqual(const std::vector<Point>& a, const std::vector<Point>& b) {
   for (size_t i = 0; i < a.size(); ++i)
     if (a[i].x != b[i].x || a[i].y != b[i].y) return false;
   return true;
+}
+
+// The ctest runs of this file under EQUIDIFF_KERNELS (tests/CMakeLists.txt) must really run that
+// version of the kernels, or they would test the default one again.
+TEST(KernelIsaTest, IsTheVersionTheEnvironmentAsksFor) {
+  const char* asked = std::getenv("EQUIDIFF_KERNELS");
+  if (asked == nullptr) GTEST_SKIP() << "EQUIDIFF_KERNELS not set: the best version for this CPU";
+  const std::string name = asked;
+  __builtin_cpu_init();
+  const bool has = name == "baseline" || (name == "avx2" && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) ||
+                   (name == "avx512f" && __builtin_cpu_supports("avx512f"));
+  if (!has) GTEST_SKIP() << "this CPU has no " << name;
+  EXPECT_EQ(KernelIsaName(SelectedKernelIsa()), name);
 }
 
 TEST(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "support/test_scenes.h"  // Eigen first: httplib.h defines macros that clash with its BLAS path
+#include "equidiff/kernel_isa.h"
 #include "equidiff/stats.h"
 #include "equidiff/v1/equidiff.grpc.pb.h"
 #include "gmock/gmock.h"
@@ -333,6 +334,11 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
   ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &info).ok());
   EXPECT_EQ(info.weights_sha256().size(), 64u);
   EXPECT_THAT(info.config_json(), HasSubstr("\"channels\": 32"));
+  // The test server's defaults: fp32, one compute thread of one step thread, this CPU's kernels.
+  EXPECT_EQ(info.precision(), "fp32");
+  EXPECT_EQ(info.kernel_isa(), KernelIsaName(SelectedKernelIsa()));
+  EXPECT_EQ(info.compute_threads(), 1);
+  EXPECT_EQ(info.step_threads(), 1);
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials()));
   grpc::ClientContext hctx;
@@ -345,6 +351,8 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
   EXPECT_EQ(res->status, 200);
   EXPECT_THAT(res->body, HasSubstr("equidiff_requests_total{method=\"GetModelInfo\",code=\"OK\"} 1"));
   EXPECT_THAT(res->body, HasSubstr("equidiff_queue_depth 0"));
+  EXPECT_THAT(res->body, HasSubstr(std::string("equidiff_engine_info{precision=\"fp32\",kernel_isa=\"") +
+                                   KernelIsaName(SelectedKernelIsa()) + "\",compute_threads=\"1\",step_threads=\"1\"} 1"));
 }
 
 // Sends `req` from its own thread and returns once its rows are in diffusion (`rows` active rows

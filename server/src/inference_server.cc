@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "equidiff/file_sha256.h"
+#include "equidiff/kernel_isa.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "listen_address.h"
@@ -29,7 +30,8 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
                                                                         ServerOptions options) {
   auto engine = Engine::Load(weights_path, {options.precision});
   if (!engine.ok()) return engine.status();
-  spdlog::info("precision {} (requested {})", PrecisionName((*engine)->precision()), PrecisionName(options.precision));
+  spdlog::info("precision {} (requested {}), {} kernels", PrecisionName((*engine)->precision()),
+               PrecisionName(options.precision), KernelIsaName(SelectedKernelIsa()));
   auto sha = FileSha256(weights_path);
   if (!sha.ok()) return sha.status();
   if (options.scheduler.max_batch_rows < 1) return absl::InvalidArgumentError("--max_batch_rows must be >= 1");
@@ -42,6 +44,9 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   info.weights_sha256 = *sha;
   info.model_version = absl::StrCat(VariantName(s->engine_->config().variant), "-", sha->substr(0, 12));
   info.limits = options.limits;
+  info.engine = {PrecisionName(s->engine_->precision()), KernelIsaName(SelectedKernelIsa()),
+                 options.scheduler.compute_threads, options.scheduler.step_threads};
+  s->metrics_.SetEngineFacts(info.engine);
   s->service_ = std::make_unique<EquiDiffService>(*s->engine_, s->scheduler_.get(), &s->metrics_, info);
 
   auto credentials = MakeServerCredentials(options.tls);

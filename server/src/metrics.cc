@@ -56,6 +56,10 @@ std::string Metrics::Render() const {
     for (const auto& [key, n] : requests_)
       absl::StrAppend(&out, "equidiff_requests_total{method=\"", key.first, "\",code=\"", key.second, "\"} ", n, "\n");
   }
+  absl::StrAppend(&out, "# HELP equidiff_engine_info How this server runs the model (always 1).\n"
+                  "# TYPE equidiff_engine_info gauge\nequidiff_engine_info{precision=\"", engine_.precision,
+                  "\",kernel_isa=\"", engine_.kernel_isa, "\",compute_threads=\"", engine_.compute_threads,
+                  "\",step_threads=\"", engine_.step_threads, "\"} 1\n");
   out += queue_seconds_.Render("equidiff_queue_seconds", "Time from acceptance to the first diffusion step.");
   out += compute_seconds_.Render("equidiff_compute_seconds", "Time from the first diffusion step to the reply.");
   out += step_seconds_.Render("equidiff_step_seconds", "Duration of one batched diffusion step.");
@@ -68,6 +72,8 @@ std::string Metrics::Render() const {
                   "# TYPE equidiff_queue_depth gauge\nequidiff_queue_depth ", queue_depth_.load(), "\n",
                   "# HELP equidiff_active_rows Sample rows currently in diffusion.\n",
                   "# TYPE equidiff_active_rows gauge\nequidiff_active_rows ", active_rows_.load(), "\n",
+                  "# HELP equidiff_admission_margin Factor admission enlarges its time estimates by (measured or --admission_margin).\n",
+                  "# TYPE equidiff_admission_margin gauge\nequidiff_admission_margin ", admission_margin_.load(), "\n",
                   "# HELP equidiff_stream_buffered_bytes Stream messages waiting for their clients to read them.\n",
                   "# TYPE equidiff_stream_buffered_bytes gauge\nequidiff_stream_buffered_bytes ",
                   stream_buffered_bytes_.load(), "\n",

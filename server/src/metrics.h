@@ -26,6 +26,14 @@ class Histogram {
   uint64_t count_ = 0;
 };
 
+// How the server runs the model, for GetModelInfo and the equidiff_engine_info metric.
+struct EngineFacts {
+  std::string precision;   // "fp32" / "bf16"
+  std::string kernel_isa;  // "avx512f" / "avx2" / "baseline"
+  int compute_threads = 0;
+  int step_threads = 0;
+};
+
 class Metrics {
  public:
   Metrics();
@@ -37,18 +45,23 @@ class Metrics {
   void SetQueueDepth(int n) { queue_depth_ = n; }
   // Each compute thread adds the change in its own batch's rows, so the gauge is their sum.
   void AddActiveRows(int delta) { active_rows_ += delta; }
+  void SetAdmissionMargin(double m) { admission_margin_ = m; }
   // Bytes of stream messages built and waiting for a client to read them.
   void AddStreamBufferedBytes(int64_t delta) { stream_buffered_bytes_ += delta; }
   void StreamSnapshotDropped() { stream_snapshots_dropped_ += 1; }
   void ContextPrefetched() { contexts_prefetched_ += 1; }
+  // Set once before serving; rendered as equidiff_engine_info{...} 1.
+  void SetEngineFacts(const EngineFacts& facts) { engine_ = facts; }
   std::string Render() const;
 
  private:
   mutable std::mutex mu_;
+  EngineFacts engine_;
   std::map<std::pair<std::string, std::string>, uint64_t> requests_;
   Histogram queue_seconds_, compute_seconds_, step_seconds_, batch_rows_;
   std::atomic<uint64_t> samples_total_{0}, steps_total_{0}, sample_steps_total_{0};
   std::atomic<int> queue_depth_{0}, active_rows_{0};
+  std::atomic<double> admission_margin_{0};
   std::atomic<int64_t> stream_buffered_bytes_{0};
   std::atomic<uint64_t> stream_snapshots_dropped_{0};
   std::atomic<uint64_t> contexts_prefetched_{0};

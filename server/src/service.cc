@@ -253,6 +253,10 @@ grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerCont
   response->set_evaluation_summary(get("evaluation_summary"));
   response->set_max_samples(info_.limits.max_samples);
   response->set_max_agents(info_.limits.max_agents);
+  response->set_precision(info_.engine.precision);
+  response->set_kernel_isa(info_.engine.kernel_isa);
+  response->set_compute_threads(info_.engine.compute_threads);
+  response->set_step_threads(info_.engine.step_threads);
   *reply = EncodeReply(info);
   metrics_->RequestFinished("OK", "GetModelInfo");
   reactor->Finish(grpc::Status::OK);

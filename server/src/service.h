@@ -18,6 +18,7 @@ struct ServiceInfo {
   std::string model_version;
   std::string weights_sha256;
   Limits limits;
+  EngineFacts engine;
 };
 
 // Every method takes raw bytes and decodes them itself (wire_codec.h), so that a body that
