@@ -156,6 +156,71 @@ TEST_F(SchedulerTest, QueueIsBoundedByWorkNotRequestCount) {
   EXPECT_TRUE(small_done.get().ok());
 }
 
+TEST(EstimateMarginTest, StartsAtTheInitialMarginThenFollowsTheRecentRatios) {
+  EstimateMargin m;
+  for (int i = 0; i < EstimateMargin::kMinObservations - 1; ++i) m.Observe(1.1, 1.0);
+  EXPECT_EQ(m.margin(), EstimateMargin::kInitial);  // too few calls to go by
+  m.Observe(1.1, 1.0);
+  EXPECT_NEAR(m.margin(), 1.1, 1e-12);
+  // The 95th percentile: 5 slow calls in 100 are below it, 10 are not.
+  EstimateMargin q;
+  for (int i = 0; i < 95; ++i) q.Observe(1.05, 1.0);
+  for (int i = 0; i < 5; ++i) q.Observe(1.8, 1.0);
+  EXPECT_NEAR(q.margin(), 1.05, 1e-12);
+  for (int i = 0; i < 5; ++i) q.Observe(1.8, 1.0);
+  EXPECT_NEAR(q.margin(), 1.8, 1e-12);
+}
+
+TEST(EstimateMarginTest, IsClampedForgetsOldCallsAndCanBeFixed) {
+  EstimateMargin m;
+  for (int i = 0; i < EstimateMargin::kWindow; ++i) m.Observe(0.5, 1.0);  // estimates twice too long
+  EXPECT_EQ(m.margin(), EstimateMargin::kMin);
+  for (int i = 0; i < EstimateMargin::kWindow; ++i) m.Observe(3.0, 1.0);  // the old ratios leave the window
+  EXPECT_EQ(m.margin(), EstimateMargin::kMax);
+  m.Observe(1.0, 0.0);  // no estimate: ignored
+  EXPECT_EQ(m.margin(), EstimateMargin::kMax);
+  EstimateMargin fixed(1.4);
+  for (int i = 0; i < 100; ++i) fixed.Observe(3.0, 1.0);
+  EXPECT_EQ(fixed.margin(), 1.4);
+}
+
+// A DDIM-20 call with 90 ms left, at 4 ms a step: refused when it leaves the queue under
+// the initial margin (80 ms x 1.25 > 90 ms), started once the measured margin is 1.0.
+TEST_F(SchedulerTest, TheMeasuredMarginDecidesWhetherAQueuedCallStarts) {
+  for (bool measured : {false, true}) {
+    StepRate rate(1);
+    EstimateMargin margin;
+    if (measured)
+      for (int i = 0; i < EstimateMargin::kMinObservations; ++i) margin.Observe(0.9, 1.0);
+    absl::Status finished = absl::OkStatus();
+    BatchRunner runner(*engine_, 0, 64, 1, &metrics_, clock_, &rate, &margin,
+                       [&](Work&, const absl::Status& s) { finished = s; });
+    auto warm = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdpm, 20});
+    warm->schedule = *engine_->MakeSchedule(warm->request.sampler);
+    runner.Start(warm);
+    runner.FillRows();
+    runner.Step();
+    for (int i = 0; i < 8; ++i) {
+      clock_.Advance(4ms);
+      runner.Step();
+    }
+    ASSERT_TRUE(rate.known());
+    auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 20});
+    w->schedule = *engine_->MakeSchedule(w->request.sampler);
+    w->accepted = clock_.Now();
+    w->deadline = clock_.Now() + 90ms;
+    runner.Start(w);
+    if (measured) {
+      EXPECT_TRUE(finished.ok()) << finished;
+      EXPECT_EQ(w->projected_s, 0);
+    } else {
+      EXPECT_EQ(finished.code(), absl::StatusCode::kDeadlineExceeded);
+      EXPECT_THAT(finished.message(), HasSubstr("not started"));
+      EXPECT_NEAR(w->projected_s, 0.080, 1e-9);  // what EstimateMargin learns: it would have taken 80 ms
+    }
+  }
+}
+
 }  // namespace
 }  // namespace equidiff::server
 
@@ -168,7 +233,8 @@ namespace {
 // is what passed between steps; time the thread spent idle is not counted.
 TEST_F(SchedulerTest, StepRateCountsTheTimeBetweenStepsButNotIdleTime) {
   StepRate rate(1);
-  BatchRunner runner(*engine_, 0, 64, 1, &metrics_, clock_, &rate, [](Work&, const absl::Status&) {});
+  EstimateMargin margin;
+  BatchRunner runner(*engine_, 0, 64, 1, &metrics_, clock_, &rate, &margin, [](Work&, const absl::Status&) {});
   auto w = WorkFor(testing::RandomScene(gen_, 2), 4, {SamplerKind::kDdpm, 20});
   w->schedule = *engine_->MakeSchedule(w->request.sampler);
   runner.Start(w);

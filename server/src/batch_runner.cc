@@ -14,12 +14,13 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 }  // namespace
 
 BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
-                         const TimeSource& clock, StepRate* rate, FinishFn finish)
+                         const TimeSource& clock, StepRate* rate, const EstimateMargin* margin, FinishFn finish)
     : engine_(engine),
       metrics_(metrics),
       clock_(clock),
       index_(index),
       rate_(rate),
+      margin_(margin),
       finish_(std::move(finish)),
       batch_(engine.params(), max_rows, step_threads, engine.bf16_weights()) {}
 
@@ -54,12 +55,14 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   if (w->deadline && rate_->known()) {
     const double need_s = w->schedule.iterations() * rate_->step_seconds();
     const double left_s = std::chrono::duration<double>(*w->deadline - t0).count();
-    if (need_s * kEstimateMargin > left_s)
+    if (need_s * margin_->margin() > left_s) {
+      w->projected_s = std::chrono::duration<double>(t0 - w->accepted).count() + need_s;
       return Finish(*w, absl::DeadlineExceededError(absl::StrFormat(
                             "cannot finish before the deadline: its %d iterations need an estimated %.0f ms "
                             "(%.2f ms/step), %.0f ms left after %.0f ms queued; not started",
                             w->schedule.iterations(), need_s * 1e3, rate_->step_seconds() * 1e3, left_s * 1e3,
                             Ms(t0 - w->accepted))));
+    }
   }
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);

@@ -14,6 +14,7 @@
 #include "absl/status/status.h"
 #include "equidiff/engine.h"
 #include "metrics.h"
+#include "estimate_margin.h"
 #include "step_rate.h"
 #include "work.h"
 
@@ -23,9 +24,10 @@ class BatchRunner {
  public:
   // `finish` reports a request's end (after its rows have left the batch).
   using FinishFn = std::function<void(Work&, const absl::Status&)>;
-  // Reports every step to `rate` (shared by every runner: admission's estimates).
+  // Reports every step to `rate` (shared by every runner: admission's estimates); `margin`
+  // enlarges the estimate when a request leaves the queue.
   BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
-              const TimeSource& clock, StepRate* rate, FinishFn finish);
+              const TimeSource& clock, StepRate* rate, const EstimateMargin* margin, FinishFn finish);
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
@@ -68,6 +70,7 @@ class BatchRunner {
   const TimeSource& clock_;
   const int index_;  // of this compute thread
   StepRate* rate_;
+  const EstimateMargin* margin_;
   FinishFn finish_;
   DiffusionBatch batch_;
   std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished

@@ -25,6 +25,8 @@ ABSL_FLAG(int64_t, max_queue_work, 800000,
 ABSL_FLAG(int, max_request_rows, 2000, "most sample rows (targets x samples_per_target) in one request");
 ABSL_FLAG(bool, reject_late, true,
           "refuse (DEADLINE_EXCEEDED) at admission a call whose estimated completion is past its deadline");
+ABSL_FLAG(double, admission_margin, 0,
+          "factor admission enlarges its time estimates by; 0: measured from how long admitted calls really took");
 ABSL_FLAG(int, compute_threads, 0,
           "compute threads, each with its own batch; 0: from the CPUs this process may use (affinity and cgroup quota)");
 ABSL_FLAG(int, step_threads, 0,
@@ -124,6 +126,7 @@ int main(int argc, char** argv) {
   o.scheduler.max_queue_work = absl::GetFlag(FLAGS_max_queue_work);
   o.scheduler.max_request_rows = absl::GetFlag(FLAGS_max_request_rows);
   o.scheduler.reject_late = absl::GetFlag(FLAGS_reject_late);
+  o.scheduler.admission_margin = absl::GetFlag(FLAGS_admission_margin);
   o.scheduler.prefetch_contexts = absl::GetFlag(FLAGS_prefetch_contexts);
   if (!SetThreads(&o.scheduler)) return 2;
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);

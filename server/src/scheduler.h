@@ -17,6 +17,7 @@
 #include "equidiff/engine.h"
 #include "metrics.h"
 #include "request_queue.h"
+#include "estimate_margin.h"
 #include "step_rate.h"
 #include "work.h"
 
@@ -34,6 +35,8 @@ struct SchedulerOptions {
   // Refuse at admission a request whose estimated completion (from the measured step rate)
   // is past its deadline, rather than letting it die mid-diffusion.
   bool reject_late = true;
+  // > 0: every estimate is enlarged by this factor; 0: by the measured one (estimate_margin.h).
+  double admission_margin = 0;
   int compute_threads = 1;
   int step_threads = 1;  // threads that share each compute thread's diffusion steps
   // Encode queued requests on a thread of their own while the batches step, instead of on the
@@ -69,13 +72,15 @@ class Scheduler {
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
   // Why `work` cannot finish by its deadline with `ahead` row-steps before it, or OK.
-  absl::Status CheckDeadline(const Work& work, int64_t ahead) const;
+  // Records the estimate in work.estimate_s.
+  absl::Status CheckDeadline(Work& work, int64_t ahead);
 
   const Engine& engine_;
   const SchedulerOptions options_;
   Metrics* metrics_;
   const TimeSource& clock_;
   StepRate rate_;
+  EstimateMargin margin_;
   mutable absl::Mutex mu_;
   absl::CondVar work_cv_;  // a request arrived, or stop_
   absl::CondVar idle_cv_;  // in_flight_ reached 0

@@ -11,11 +11,6 @@
 
 namespace equidiff::server {
 
-// Step times vary with what else the host runs: a call is admitted only if its estimate, this
-// much enlarged, fits in the time it has left (the soak check with a plain estimate saw a
-// quarter of the admitted calls expire when the host was shared).
-inline constexpr double kEstimateMargin = 1.25;
-
 class StepRate {
  public:
   explicit StepRate(int threads) : steps_until_free_(std::max(1, threads), 0) {}

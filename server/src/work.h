@@ -24,6 +24,10 @@ struct Work {
   std::atomic<bool> cancelled{false};
   std::atomic<bool> deadline_passed{false};  // gRPC cancelled the call because its deadline passed
   Clock::time_point accepted;  // set by Scheduler::Submit
+  // Admission's estimate of acceptance to finish, in seconds (0: none made), and, for a call
+  // refused when it left the queue, when it would have finished: what EstimateMargin learns from.
+  double estimate_s = 0;
+  double projected_s = 0;
 
   // Called on a scheduler thread. on_snapshot (optional) after every request.snapshot_every
   // iterations; on_done exactly once, with OK and `samples` filled, or the error.
