@@ -12,6 +12,8 @@
 
 #include "Eigen/Core"
 #include "equidiff/engine.h"
+#include "equidiff/kernel_isa.h"
+#include "equidiff/precision.h"
 
 using namespace equidiff;
 using Clock = std::chrono::steady_clock;
@@ -70,12 +72,14 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::vector<const Engine*> engines = {engine->get()};
-  auto bf16 = Engine::Load(argv[1], {Precision::kBf16});
+  // Asked only where it can run: the fallback's warning would land on stdout among the JSON lines.
+  absl::StatusOr<std::unique_ptr<Engine>> bf16 = absl::UnavailableError("no AVX512-BF16");
+  if (Bf16Available()) bf16 = Engine::Load(argv[1], {Precision::kBf16});
   if (bf16.ok() && (*bf16)->precision() == Precision::kBf16) engines.push_back(bf16->get());
   else std::fprintf(stderr, "bf16 not available here: fp32 rows only\n");
   const ModelConfig& cfg = (*engine)->config();
   const double peak = GemmPeak();
-  std::printf("{\"gemm_peak_flops\": %.4g}\n", peak);
+  std::printf("{\"gemm_peak_flops\": %.4g, \"kernel_isa\": \"%s\"}\n", peak, KernelIsaName(SelectedKernelIsa()));
   std::mt19937 gen(1);
   Schedule ddpm = DdpmSchedule(cfg);
   const double c = cfg.channels;
