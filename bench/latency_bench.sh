@@ -15,6 +15,7 @@ out=$build/bench/latency
 mkdir -p "$out"
 rm -f "$out"/*.json
 cmake --build "$build" -j2 --target equidiff_server equidiff_client >/dev/null
+source bench/lib.sh
 port=50579
 # name|server flags. "defaults" is what the server does with no thread or precision flag.
 configs=(
@@ -27,10 +28,7 @@ for r in $(seq 1 "$repeat"); do
   for i in "${!configs[@]}"; do
     IFS='|' read -r name flags <<<"${configs[$i]}"
     # shellcheck disable=SC2086
-    "./$build/server/equidiff_server" --weights "$weights" --address 127.0.0.1:$port --metrics_address "" \
-      --log_level warn $flags &
-    srv=$!
-    for _ in $(seq 1 100); do "./$build/client/equidiff_client" health --address 127.0.0.1:$port >/dev/null 2>&1 && break; sleep 0.1; done
+    start_server "$build" $port --weights "$weights" --metrics_address "" --log_level warn $flags
     for sampler in ddpm ddim; do
       echo "run $r/$repeat, $name, $sampler..." >&2
       "./$build/client/equidiff_client" load --address 127.0.0.1:$port --scene "$scene" --samples 20 --sampler $sampler \

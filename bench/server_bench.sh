@@ -15,11 +15,10 @@ mkdir -p "$out"
 cmake --build build -j"$(nproc)" --target equidiff_server equidiff_client equidiff_eval_tool build_dataset >/dev/null
 [ -f "$data" ] || ./build/data/build_dataset --out build/datasets --name us101 ../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt
 port=50577
-./build/server/equidiff_server --weights "$weights" --address 127.0.0.1:$port --metrics_address "" \
-  --compute_threads "$threads" --max_batch_rows 320 --max_queue_size 1024 --log_level warn &
-srv=$!
-trap 'kill $srv 2>/dev/null || true' EXIT
-for i in $(seq 1 100); do ./build/client/equidiff_client health --address 127.0.0.1:$port >/dev/null 2>&1 && break; sleep 0.1; done
+source bench/lib.sh
+trap 'kill ${srv:-} 2>/dev/null || true' EXIT
+start_server build $port --weights "$weights" --metrics_address "" \
+  --compute_threads "$threads" --max_batch_rows 320 --max_queue_size 1024 --log_level warn
 C="./build/client/equidiff_client load --address 127.0.0.1:$port --data $data --samples 20 --max_scenes 200"
 echo "unloaded latency..." >&2
 $C --concurrency 1 --duration 10 --warmup 1 --json_out $out/unloaded_ddpm.json >/dev/null

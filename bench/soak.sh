@@ -11,7 +11,7 @@
 # at admission, refused when leaving the queue, expired after admission) with their p99 latency, goodput (OK completions/s) under overload against saturation, and recovery; whether the
 # server survived. Numbers go to $BUILD/bench/soak.md (docs/admission.md quotes a run).
 # usage: bench/soak.sh [weights] [scene.json]   (env: BUILD=build SOAK_SECONDS=60 SOAK_DEADLINE=seconds THREADS=compute threads
-#        SOAK_SATURATION_SECONDS=30)
+#        SOAK_SATURATION_SECONDS=30 SERVER_FLAGS="more server flags", e.g. "--admission_margin 1.25")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 weights=${1:-model/weights/equidiff-us101.safetensors}
@@ -22,15 +22,17 @@ inflight=${SOAK_INFLIGHT:-32}
 # Long enough for several waves of completions: with 32 in flight a DDPM call takes ~8 s here.
 sat_seconds=${SOAK_SATURATION_SECONDS:-30}
 threads=${THREADS:-}  # empty: the server's own default (every usable CPU)
+server_flags=${SERVER_FLAGS:-}
+metrics_port=50577  # read for the admission margin the server ended each overload with
 out=$build/bench/soak
 mkdir -p "$out"
 cmake --build "$build" -j2 --target equidiff_server equidiff_client >/dev/null
 port=50578
-"./$build/server/equidiff_server" --weights "$weights" --address 127.0.0.1:$port --metrics_address "" \
-  ${threads:+--compute_threads "$threads"} --log_level warn &
-srv=$!
-trap 'kill $srv 2>/dev/null || true' EXIT
-for i in $(seq 1 100); do "./$build/client/equidiff_client" health --address 127.0.0.1:$port >/dev/null 2>&1 && break; sleep 0.1; done
+source bench/lib.sh
+trap 'kill ${srv:-} 2>/dev/null || true' EXIT
+# shellcheck disable=SC2086
+start_server "$build" $port --weights "$weights" --metrics_address 127.0.0.1:$metrics_port \
+  ${threads:+--compute_threads "$threads"} --log_level warn $server_flags
 rss() { awk '/VmRSS/ {print $2}' /proc/$srv/status; }  # kB
 # The load client exits non-zero when calls fail; under overload that is the point.
 C="./$build/client/equidiff_client load --address 127.0.0.1:$port --scene $scene --samples 20"
@@ -47,22 +49,25 @@ print(2 * r['ok'] / r['window_s'], '${SOAK_DEADLINE:-}' or max(0.5, 2 * r['laten
   echo "$sampler: open loop at 2x saturation ($rate requests/s, $deadline s deadline) for $seconds s..." >&2
   $S --deadline "$deadline" --rate "$rate" --duration "$seconds" --warmup 0 --json_out "$out/${sampler}_overload.json" >/dev/null || true
   rss > "$out/${sampler}_rss_after"
+  /usr/bin/python3 -c "import urllib.request as u
+print(next(l.split()[1] for l in u.urlopen('http://127.0.0.1:$metrics_port/metrics').read().decode().splitlines()
+           if l.startswith('equidiff_admission_margin ')))" > "$out/${sampler}_margin"
   sleep "$(/usr/bin/python3 -c "print(min(10, $deadline))")"  # what was admitted finishes or expires
   echo "$sampler: recovery..." >&2
   $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_recovery.json" >/dev/null || true
 done
 kill -0 $srv  # still alive: no crash
-/usr/bin/python3 - "$out" "${threads:-}" "$seconds" <<'PY'
+/usr/bin/python3 - "$out" "${threads:-}" "$seconds" "$server_flags" <<'PY'
 import json, os, sys
-out, threads, seconds = sys.argv[1:4]
+out, threads, seconds, flags = sys.argv[1:5]
 ld = lambda n: json.load(open(f"{out}/{n}.json"))[0]
 rd = lambda n: int(open(f"{out}/{n}").read())
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
-lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server " + (f"--compute_threads {threads}, " if threads else "") + "defaults otherwise; "
+lines = [f"Machine: {cpu}, {os.cpu_count()} cores; server " + (f"--compute_threads {threads}, " if threads else "") + (f"{flags}, " if flags else "") + "defaults otherwise; "
          f"1 target x 20 samples per call; 2x saturation for {seconds} s.", "",
          "| sampler | saturation OK/s (p99 ms) | overload deadline | overload sent/s | overload OK/s (goodput) | goodput / saturation | "
-         "refused at admission (p99 ms) | queued, then refused (p99 ms) | expired after admission | OK p99 ms under overload | RSS growth | unloaded p50 before / after ms |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "refused at admission (p99 ms) | queued, then refused (p99 ms) | expired after admission | OK p99 ms under overload | RSS growth | unloaded p50 before / after ms | margin after overload |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 for s in ("ddpm", "ddim"):
     sat, ov, u0, u1 = ld(f"{s}_saturation"), ld(f"{s}_overload"), ld(f"{s}_unloaded"), ld(f"{s}_recovery")
     sat_ok = sat["ok"] / sat["window_s"]
@@ -73,7 +78,7 @@ for s in ("ddpm", "ddim"):
     dl = float(open(f"{out}/{s}_deadline").read())
     lines.append(f"| {s} | {sat_ok:.2f} ({sat['latency_ms']['p99']:.0f}) | {dl:.1f} s | {ov['sent'] / ov['window_s']:.2f} | {good:.2f} | {good / sat_ok:.2f} | {kind('refused')} | "
                  f"{kind('not_started')} | {f['expired']['count'] + f['other']['count']} | {ov['latency_ms']['p99']:.0f} | {growth:+.1f} MiB | "
-                 f"{u0['latency_ms']['p50']:.0f} / {u1['latency_ms']['p50']:.0f} |")
+                 f"{u0['latency_ms']['p50']:.0f} / {u1['latency_ms']['p50']:.0f} | {float(open(f'{out}/{s}_margin').read()):.2f} |")
 lines += ["", "Refused at admission: RESOURCE_EXHAUSTED (a bound) or DEADLINE_EXCEEDED \"cannot finish before the deadline\" "
           "when the call arrives; queued, then refused: DEADLINE_EXCEEDED \"not started\" when it leaves the queue; expired: "
           "the deadline passed during its diffusion (the load client's `failures`, client/src/load_test.h)."]

@@ -17,6 +17,7 @@ add_library(equidiff_model
   src/denoiser.cc
   src/gemm.cc
   src/attention_kernels.cc
+  src/vn_kernels.cc
   src/kernel_isa.cc
   src/gemm_bf16.cc
   src/precision.cc
@@ -37,3 +38,6 @@ target_link_libraries(equidiff_model
   PUBLIC equidiff_worker_pool Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
   PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto spdlog::spdlog)
 target_compile_options(equidiff_model PRIVATE -Wall -Wextra)
+# The vector-neuron kernels take square roots of sums that are never negative (>= eps^2): without
+# errno to set, GCC emits vector square roots instead of a libm call per lane.
+set_source_files_properties(src/vn_kernels.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)

@@ -16,6 +16,9 @@ equidiff_test(equivariance_test)
 equidiff_test(parity_test)
 equidiff_test(batching_test)
 # Counts malloc calls made from our code (Eigen included) during the diffusion loop.
+add_library(equidiff_malloc_counter STATIC support/malloc_counter.cc)
+target_include_directories(equidiff_malloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(batching_test PRIVATE equidiff_malloc_counter)
 target_link_options(batching_test PRIVATE -Wl,--wrap=malloc)
 # Every instruction-set version of the fp32 kernels (equidiff/kernel_isa.h), not only the one this
 # CPU picks: parity with PyTorch, equivariance and bit-identical batching again under each lower
@@ -29,7 +32,7 @@ foreach(isa avx2 baseline)
 endforeach()
 # The bf16 path (docs/precision.md): kernel, batching within bf16, bf16 vs fp32, fallback, flags.
 equidiff_test(precision_test)
-target_link_libraries(precision_test PRIVATE spdlog::spdlog)
+target_link_libraries(precision_test PRIVATE spdlog::spdlog equidiff_malloc_counter)
 target_link_options(precision_test PRIVATE -Wl,--wrap=malloc)
 target_compile_definitions(precision_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"

@@ -2,22 +2,14 @@
 // batch with other scenes at other step indices and samplers. Also: the diffusion loop makes
 // no heap allocation (malloc is wrapped at link time and counted while stepping).
 #include <algorithm>
-#include <atomic>
 #include <cstdlib>
 #include <random>
 #include <string>
 
 #include "equidiff/kernel_isa.h"
 #include "gtest/gtest.h"
+#include "support/malloc_counter.h"
 #include "support/test_scenes.h"
-
-extern "C" void* __real_malloc(size_t size);
-static std::atomic<bool> g_counting{false};
-static std::atomic<long> g_mallocs{0};
-extern "C" void* __wrap_malloc(size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __real_malloc(size);
-}
 
 namespace equidiff {
 namespace {
@@ -87,11 +79,10 @@ TEST(BatchingTest, DiffusionStepDoesNotAllocate) {
   DiffusionBatch batch(engine->params(), 16, 2);  // the thread hand-off must not allocate either
   for (int i = 0; i < 16; ++i) batch.Add({&*ctx, &ddpm, 1, static_cast<uint64_t>(i), nullptr, 0});
   batch.Step();  // warm-up: lets the BLAS library set up its own buffers once
-  g_mallocs = 0;
-  g_counting = true;
-  for (int i = 1; i < ddpm.iterations(); ++i) batch.Step();
-  g_counting = false;
-  EXPECT_EQ(g_mallocs.load(), 0);
+  EXPECT_EQ(testing::MallocsDuring([&] {
+              for (int i = 1; i < ddpm.iterations(); ++i) batch.Step();
+            }),
+            0);
   EXPECT_EQ(batch.finished().size(), 16u);
 }
 

@@ -6,7 +6,6 @@
 #include <sys/wait.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -19,16 +18,8 @@
 #include "gtest/gtest.h"
 #include "spdlog/sinks/ostream_sink.h"
 #include "spdlog/spdlog.h"
+#include "support/malloc_counter.h"
 #include "support/test_scenes.h"
-
-// Counts malloc calls while g_counting is set (malloc is wrapped at link time), as batching_test.
-extern "C" void* __real_malloc(size_t size);
-static std::atomic<bool> g_counting{false};
-static std::atomic<long> g_mallocs{0};
-extern "C" void* __wrap_malloc(size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __real_malloc(size);
-}
 
 namespace equidiff {
 namespace {
@@ -201,11 +192,10 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
   DiffusionBatch batch(engine->params(), 60, 2, engine->bf16_weights());
   for (int i = 0; i < 60; ++i) batch.Add({&*ctx, &ddim, 1, static_cast<uint64_t>(i), nullptr, 0});
   batch.Step();
-  g_mallocs = 0;
-  g_counting = true;
-  for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
-  g_counting = false;
-  EXPECT_EQ(g_mallocs.load(), 0);
+  EXPECT_EQ(testing::MallocsDuring([&] {
+              for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
+            }),
+            0);
   EXPECT_EQ(batch.finished().size(), 60u);
 }
 

@@ -158,15 +158,15 @@ TEST_F(SchedulerTest, QueueIsBoundedByWorkNotRequestCount) {
 
 TEST(EstimateMarginTest, StartsAtTheInitialMarginThenFollowsTheRecentRatios) {
   EstimateMargin m;
-  for (int i = 0; i < EstimateMargin::kMinObservations - 1; ++i) m.Observe(1.1, 1.0);
+  for (int i = 0; i < EstimateMargin::kMinObservations - 1; ++i) m.Observe(1.4, 1.0);
   EXPECT_EQ(m.margin(), EstimateMargin::kInitial);  // too few calls to go by
-  m.Observe(1.1, 1.0);
-  EXPECT_NEAR(m.margin(), 1.1, 1e-12);
+  m.Observe(1.4, 1.0);
+  EXPECT_NEAR(m.margin(), 1.4, 1e-12);
   // The 95th percentile: 5 slow calls in 100 are below it, 10 are not.
   EstimateMargin q;
-  for (int i = 0; i < 95; ++i) q.Observe(1.05, 1.0);
+  for (int i = 0; i < 95; ++i) q.Observe(1.3, 1.0);
   for (int i = 0; i < 5; ++i) q.Observe(1.8, 1.0);
-  EXPECT_NEAR(q.margin(), 1.05, 1e-12);
+  EXPECT_NEAR(q.margin(), 1.3, 1e-12);
   for (int i = 0; i < 5; ++i) q.Observe(1.8, 1.0);
   EXPECT_NEAR(q.margin(), 1.8, 1e-12);
 }
@@ -184,14 +184,14 @@ TEST(EstimateMarginTest, IsClampedForgetsOldCallsAndCanBeFixed) {
   EXPECT_EQ(fixed.margin(), 1.4);
 }
 
-// A DDIM-20 call with 90 ms left, at 4 ms a step: refused when it leaves the queue under
-// the initial margin (80 ms x 1.25 > 90 ms), started once the measured margin is 1.0.
+// A DDIM-20 call with 110 ms left, at 4 ms a step: started when it leaves the queue under the
+// initial margin (80 ms x 1.25 <= 110 ms), refused once calls have been taking 1.5 x their estimates.
 TEST_F(SchedulerTest, TheMeasuredMarginDecidesWhetherAQueuedCallStarts) {
-  for (bool measured : {false, true}) {
+  for (bool late_estimates : {false, true}) {
     StepRate rate(1);
     EstimateMargin margin;
-    if (measured)
-      for (int i = 0; i < EstimateMargin::kMinObservations; ++i) margin.Observe(0.9, 1.0);
+    if (late_estimates)
+      for (int i = 0; i < EstimateMargin::kMinObservations; ++i) margin.Observe(1.5, 1.0);
     absl::Status finished = absl::OkStatus();
     BatchRunner runner(*engine_, 0, 64, 1, &metrics_, clock_, &rate, &margin,
                        [&](Work&, const absl::Status& s) { finished = s; });
@@ -208,9 +208,9 @@ TEST_F(SchedulerTest, TheMeasuredMarginDecidesWhetherAQueuedCallStarts) {
     auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 20});
     w->schedule = *engine_->MakeSchedule(w->request.sampler);
     w->accepted = clock_.Now();
-    w->deadline = clock_.Now() + 90ms;
+    w->deadline = clock_.Now() + 110ms;
     runner.Start(w);
-    if (measured) {
+    if (!late_estimates) {
       EXPECT_TRUE(finished.ok()) << finished;
       EXPECT_EQ(w->projected_s, 0);
     } else {

@@ -1,23 +1,14 @@
 #include "attention_kernels.h"
 
 #include "cpu_dispatch.h"
+#include "v8.h"
 
 namespace equidiff {
 namespace {
 
-// Eight floats as one GCC generic vector: each version below lowers it to its own registers
-// (one ymm on AVX2 and AVX-512, two xmm on SSE2). Written out like this because the compiler's
-// own vectoriser turned the plain loops into scalar code. aligned(4): loads need not be aligned.
-typedef float V8 __attribute__((vector_size(32), aligned(4)));
-// Only the always-inlined helpers take or return V8, so no call crosses the ABI GCC warns about.
-#pragma GCC diagnostic ignored "-Wpsabi"
-
-__attribute__((always_inline)) inline V8 Load(const float* p) { return *reinterpret_cast<const V8*>(p); }
-__attribute__((always_inline)) inline void Store(float* p, V8 v) { *reinterpret_cast<V8*>(p) = v; }
-
 // acc[t] += sum_i q[i] * rows[i * n + t], i = 0, 1, ... for the tokens t of one lane group.
 __attribute__((always_inline)) inline V8 TokenLanes(const float* q, const float* rows, int g, int n, V8 acc) {
-  for (int i = 0; i < g; ++i) acc += q[i] * Load(rows + static_cast<long>(i) * n);
+  for (int i = 0; i < g; ++i) acc += q[i] * Load8(rows + static_cast<long>(i) * n);
   return acc;
 }
 
@@ -38,7 +29,7 @@ __attribute__((always_inline)) inline void HeadScoresBody(const HeadScoresArgs& 
     V8 acc = {};
     acc = TokenLanes(a.qx, a.tokens_kx + j, a.g, a.n, acc);
     acc = TokenLanes(a.qy, a.tokens_ky + j, a.g, a.n, acc);
-    Store(a.scores + 1 + j, acc * a.scale);
+    Store8(a.scores + 1 + j, acc * a.scale);
   }
   for (; j < a.n; ++j) {
     float acc = TokenScalar(a.qx, a.tokens_kx + j, a.g, a.n, 0.0f);
@@ -49,14 +40,14 @@ __attribute__((always_inline)) inline void HeadScoresBody(const HeadScoresArgs& 
 
 // Channels i .. i+7 (x and y) of the weighted sum, held in registers across every token.
 __attribute__((always_inline)) inline void ValuesLanes(const HeadValuesArgs& a, int i) {
-  V8 ax = a.weights[0] * Load(a.zx + i), ay = a.weights[0] * Load(a.zy + i);
+  V8 ax = a.weights[0] * Load8(a.zx + i), ay = a.weights[0] * Load8(a.zy + i);
   for (int j = 0; j < a.n; ++j) {
     const float* zx = a.tokens_z + static_cast<long>(2 * j) * a.ldz + i;
-    ax += a.weights[1 + j] * Load(zx);
-    ay += a.weights[1 + j] * Load(zx + a.ldz);
+    ax += a.weights[1 + j] * Load8(zx);
+    ay += a.weights[1 + j] * Load8(zx + a.ldz);
   }
-  Store(a.outx + i, ax);
-  Store(a.outy + i, ay);
+  Store8(a.outx + i, ax);
+  Store8(a.outy + i, ay);
 }
 
 __attribute__((always_inline)) inline void ValuesScalar(const HeadValuesArgs& a, int i) {

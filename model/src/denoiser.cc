@@ -3,6 +3,7 @@
 #include "equidiff/gemm.h"
 
 #include "attention_kernels.h"
+#include "vn_kernels.h"
 
 #include <algorithm>
 #include <cmath>
@@ -50,26 +51,14 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   gate_.resize(c);
 }
 
-// xt_ = VNLayerNorm(x_): V_c / n_c * LayerNorm(n)_c, n_c = sqrt(|V_c|^2 + eps_n^2).
+// xt_ = VNLayerNorm(x_): V_c / n_c * LayerNorm(n)_c, n_c = sqrt(|V_c|^2 + eps_n^2) (vn_kernels).
 void Denoiser::VnLayerNorm(const Vector& gamma, const Vector& beta, int cols) {
   const int c = p_.config.channels;
   const float eps2 = static_cast<float>(p_.config.norm_eps * p_.config.norm_eps);
   const float ln_eps = static_cast<float>(p_.config.layernorm_eps);
-  for (int col = 0; col < cols; col += 2) {
-    auto vx = x_.col(col), vy = x_.col(col + 1);
-    auto ox = xt_.col(col), oy = xt_.col(col + 1);
-    // ox temporarily holds the norms.
-    ox = (vx.array().square() + vy.array().square() + eps2).sqrt();
-    const float mean = ox.mean();
-    const float var = (ox.array() - mean).square().mean();
-    const float inv = 1.0f / std::sqrt(var + ln_eps);
-    for (int i = 0; i < c; ++i) {
-      const float n = ox[i];
-      const float scale = ((n - mean) * inv * gamma[i] + beta[i]) / n;
-      ox[i] = vx[i] * scale;
-      oy[i] = vy[i] * scale;
-    }
-  }
+  for (int col = 0; col < cols; col += 2)
+    VnLayerNormRow({&x_(0, col), &x_(0, col + 1), gamma.data(), beta.data(), c, eps2, ln_eps, &xt_(0, col),
+                    &xt_(0, col + 1)});
 }
 
 // att_ = concat_h sum_s softmax_s(<Q_h, K_sh>_F / sqrt(2C/H)) Z_sh over s = self + neighbours.
@@ -99,25 +88,13 @@ void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
   }
 }
 
-// relu_ = VNReLU from q1u_ = [W_1 V; U V]: keep q where <q,k> >= 0, else drop its k part.
+// relu_ = VNReLU from q1u_ = [W_1 V; U V]: keep q where <q,k> >= 0, else drop its k part (vn_kernels).
 void Denoiser::VnRelu(int cols) {
   const int c = p_.config.channels;
   const float eps = static_cast<float>(p_.config.vnrelu_eps);
-  for (int col = 0; col < cols; col += 2) {
-    for (int i = 0; i < c; ++i) {
-      const float qx = q1u_(i, col), qy = q1u_(i, col + 1);
-      const float kx = q1u_(c + i, col), ky = q1u_(c + i, col + 1);
-      const float dot = qx * kx + qy * ky;
-      if (dot >= 0) {
-        relu_(i, col) = qx;
-        relu_(i, col + 1) = qy;
-      } else {
-        const float f = dot / (kx * kx + ky * ky + eps);
-        relu_(i, col) = qx - f * kx;
-        relu_(i, col + 1) = qy - f * ky;
-      }
-    }
-  }
+  for (int col = 0; col < cols; col += 2)
+    VnReluRow({&q1u_(0, col), &q1u_(0, col + 1), &q1u_(c, col), &q1u_(c, col + 1), c, eps, &relu_(0, col),
+               &relu_(0, col + 1)});
 }
 
 void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols) {

@@ -1,9 +1,9 @@
-// How much admission enlarges its time estimates (docs/admission.md#the-margin), measured rather
-// than fixed: for every call that was admitted with an estimate, the ratio of the time it took
+// How much admission enlarges its time estimates (docs/admission.md#the-margin), from how wrong
+// they were: for every call that was admitted with an estimate, the ratio of the time it took
 // (acceptance to finish, or to a projected finish for one refused when it left the queue) to the
-// estimate. The margin is a high quantile of the recent ratios, so it follows the host: small on a
-// quiet machine, where a fixed 1.25 refused calls that would have finished, and larger on a shared
-// one, where a plain estimate let calls expire mid-diffusion. Thread-safe.
+// estimate. The margin is a high quantile of the recent ratios, never below the 1.25 that served
+// on a quiet machine (a lower one was measured to cost expiries and gain no goodput), and higher
+// on a shared host where estimates run late. Thread-safe.
 #pragma once
 
 #include <atomic>
@@ -20,7 +20,7 @@ class EstimateMargin {
   static constexpr int kMinObservations = 32;
   static constexpr int kWindow = 256;         // most recent ratios kept
   static constexpr double kQuantile = 0.95;
-  static constexpr double kMin = 1.0, kMax = 2.0;
+  static constexpr double kMin = kInitial, kMax = 2.0;
 
   // fixed > 0: always that margin (--admission_margin); 0: measured.
   explicit EstimateMargin(double fixed = 0) : fixed_(fixed), margin_(fixed > 0 ? fixed : kInitial) {}

@@ -17,6 +17,7 @@ Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* me
       rate_(options.compute_threads),
       margin_(options.admission_margin),
       queue_(options.max_queue_size, options.max_queue_work) {
+  metrics_->SetAdmissionMargin(margin_.margin());
   for (int i = 0; i < std::max(1, options_.compute_threads); ++i) threads_.emplace_back([this, i] { Loop(i); });
   if (options_.prefetch_contexts) threads_.emplace_back([this] { PrefetchLoop(); });
 }
