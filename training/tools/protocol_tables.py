@@ -27,7 +27,10 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                     "lever 5 (training/configs/protocol/finetune_i80_c128.json)"),
               ("scratch_c128", "C = 128 from scratch on both train parts with every lever of lever 5, 8,500 steps, "
                                "validation-selected (training/configs/protocol/ship_c128.json, stopped at step 8,500): "
-                               "never saw any test minute of either file"))
+                               "never saw any test minute of either file"),
+              ("scratch_c128_continue", "scratch_c128 trained 3,500 steps further (12,000 in all; "
+                                        "training/configs/protocol/scratch_c128_continue.json, AdamW restarted), "
+                                        "validation-selected: never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
