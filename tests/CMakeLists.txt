@@ -21,11 +21,15 @@ target_include_directories(equidiff_malloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE
 target_link_libraries(batching_test PRIVATE equidiff_malloc_counter)
 target_link_options(batching_test PRIVATE -Wl,--wrap=malloc)
 # Every instruction-set version of the fp32 kernels (equidiff/kernel_isa.h), not only the one this
-# CPU picks: parity with PyTorch, equivariance and bit-identical batching again under each lower
+# CPU picks: parity with PyTorch, equivariance, bit-identical batching and the kernels against
+# their references again under each lower
 # level. On a CPU without a level the run uses the best it has (and batching_test's
 # KernelIsa test says so by skipping).
+# The vector kernels against double-precision references, at sizes with vector tails.
+equidiff_test(kernels_test)
+target_include_directories(kernels_test PRIVATE ${CMAKE_SOURCE_DIR}/model/src)
 foreach(isa avx2 baseline)
-  foreach(t parity_test equivariance_test batching_test)
+  foreach(t parity_test equivariance_test batching_test kernels_test)
     add_test(NAME ${t}_${isa}_kernels COMMAND ${t})
     set_tests_properties(${t}_${isa}_kernels PROPERTIES ENVIRONMENT "EQUIDIFF_KERNELS=${isa}")
   endforeach()
