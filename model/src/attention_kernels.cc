@@ -67,26 +67,9 @@ __attribute__((always_inline)) inline void HeadValuesBody(const HeadValuesArgs& 
   for (; i < a.g; ++i) ValuesScalar(a, i);
 }
 
-__attribute__((target("avx512f"))) void HeadScoresAvx512(const HeadScoresArgs& a) { HeadScoresBody(a); }
-__attribute__((target("avx2,fma"))) void HeadScoresAvx2(const HeadScoresArgs& a) { HeadScoresBody(a); }
-void HeadScoresBaseline(const HeadScoresArgs& a) { HeadScoresBody(a); }
-__attribute__((target("avx512f"))) void HeadValuesAvx512(const HeadValuesArgs& a) { HeadValuesBody(a); }
-__attribute__((target("avx2,fma"))) void HeadValuesAvx2(const HeadValuesArgs& a) { HeadValuesBody(a); }
-void HeadValuesBaseline(const HeadValuesArgs& a) { HeadValuesBody(a); }
-
-using ScoresFn = void (*)(const HeadScoresArgs&);
-using ValuesFn = void (*)(const HeadValuesArgs&);
-
 }  // namespace
 
-void HeadScores(const HeadScoresArgs& a) {
-  static const ScoresFn kernel = PickForCpu<ScoresFn>(HeadScoresAvx512, HeadScoresAvx2, HeadScoresBaseline);
-  kernel(a);
-}
-
-void HeadValues(const HeadValuesArgs& a) {
-  static const ValuesFn kernel = PickForCpu<ValuesFn>(HeadValuesAvx512, HeadValuesAvx2, HeadValuesBaseline);
-  kernel(a);
-}
+EQUIDIFF_DISPATCHED_KERNEL(HeadScores, HeadScoresArgs, HeadScoresBody)
+EQUIDIFF_DISPATCHED_KERNEL(HeadValues, HeadValuesArgs, HeadValuesBody)
 
 }  // namespace equidiff

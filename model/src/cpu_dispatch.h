@@ -19,3 +19,17 @@ Fn PickForCpu(Fn avx512, Fn avx2, Fn baseline) {
 }
 
 }  // namespace equidiff
+
+// Defines `void Name(const Args&)`, running `Body` (an always-inline function of `const Args&`)
+// as built for AVX-512, for AVX2 with FMA or for the baseline, whichever SelectedKernelIsa() says.
+// Use at namespace equidiff scope, after Body.
+#define EQUIDIFF_DISPATCHED_KERNEL(Name, Args, Body)                                                  \
+  namespace {                                                                                         \
+  __attribute__((target("avx512f"))) void Name##Avx512(const Args& a) { Body(a); }                   \
+  __attribute__((target("avx2,fma"))) void Name##Avx2(const Args& a) { Body(a); }                    \
+  void Name##Baseline(const Args& a) { Body(a); }                                                     \
+  }                                                                                                   \
+  void Name(const Args& a) {                                                                          \
+    static const auto kernel = PickForCpu<void (*)(const Args&)>(Name##Avx512, Name##Avx2, Name##Baseline); \
+    kernel(a);                                                                                        \
+  }

@@ -73,26 +73,9 @@ __attribute__((always_inline)) inline void VnReluBody(const VnReluArgs& a) {
   }
 }
 
-__attribute__((target("avx512f"))) void VnLayerNormAvx512(const VnLayerNormArgs& a) { VnLayerNormBody(a); }
-__attribute__((target("avx2,fma"))) void VnLayerNormAvx2(const VnLayerNormArgs& a) { VnLayerNormBody(a); }
-void VnLayerNormBaseline(const VnLayerNormArgs& a) { VnLayerNormBody(a); }
-__attribute__((target("avx512f"))) void VnReluAvx512(const VnReluArgs& a) { VnReluBody(a); }
-__attribute__((target("avx2,fma"))) void VnReluAvx2(const VnReluArgs& a) { VnReluBody(a); }
-void VnReluBaseline(const VnReluArgs& a) { VnReluBody(a); }
-
-using LayerNormFn = void (*)(const VnLayerNormArgs&);
-using ReluFn = void (*)(const VnReluArgs&);
-
 }  // namespace
 
-void VnLayerNormRow(const VnLayerNormArgs& a) {
-  static const LayerNormFn kernel = PickForCpu<LayerNormFn>(VnLayerNormAvx512, VnLayerNormAvx2, VnLayerNormBaseline);
-  kernel(a);
-}
-
-void VnReluRow(const VnReluArgs& a) {
-  static const ReluFn kernel = PickForCpu<ReluFn>(VnReluAvx512, VnReluAvx2, VnReluBaseline);
-  kernel(a);
-}
+EQUIDIFF_DISPATCHED_KERNEL(VnLayerNormRow, VnLayerNormArgs, VnLayerNormBody)
+EQUIDIFF_DISPATCHED_KERNEL(VnReluRow, VnReluArgs, VnReluBody)
 
 }  // namespace equidiff
