@@ -27,7 +27,6 @@ class EstimateMargin {
   // A call estimated at `estimated_s` took `actual_s` (both from its acceptance).
   void Observe(double actual_s, double estimated_s);
   double margin() const { return margin_.load(std::memory_order_relaxed); }
-  bool measured() const { return fixed_ <= 0; }
 
  private:
   const double fixed_;
