@@ -16,6 +16,8 @@ add_library(equidiff_model
   src/encoder.cc
   src/denoiser.cc
   src/gemm.cc
+  src/gemm_avx512.cc
+  src/gemm_avx2.cc
   src/attention_kernels.cc
   src/vn_kernels.cc
   src/kernel_isa.cc

@@ -1,4 +1,4 @@
-// The vector kernels of the denoiser (model/src/attention_kernels.h, vn_kernels.h) against plain
+// The vector kernels of the denoiser (equidiff/gemm.h, model/src/attention_kernels.h, vn_kernels.h) against plain
 // double-precision references, at sizes with and without vector tails (the shipped and fixture
 // models only have channel counts that are multiples of 8). ctest runs this file under every
 // EQUIDIFF_KERNELS level too, so each instruction-set version is checked.
@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "attention_kernels.h"
+#include "equidiff/gemm.h"
 #include "gtest/gtest.h"
 #include "vn_kernels.h"
 
@@ -21,6 +22,49 @@ std::vector<float> Random(std::mt19937& gen, int n, float lo = -1, float hi = 1)
 }
 
 constexpr double kTol = 1e-5;  // float sums of up to ~40 terms of size ~1
+
+// Column-major m x k A and k x n B with padded leading dimensions, as the denoiser's matrices can be.
+struct GemmCase {
+  int m, k, n, lda, ldb, ldc;
+};
+
+TEST(KernelsTest, GemmMatchesADoubleSum) {
+  std::mt19937 gen(5);
+  // Row counts around the AVX-512 tile (16) and block (64), the model's 25-row output map and
+  // 39-wide lift, and column counts (even, as gemm.h asks) across register blocks and tails.
+  for (int m : {1, 15, 16, 17, 25, 48, 63, 64, 65, 128, 200, 384})
+    for (int k : {1, 39, 128})
+      for (int n : {2, 4, 6, 8, 10, 12, 14, 40}) {
+        const GemmCase g{m, k, n, m + 3, k + 2, m + 1};
+        auto a = Random(gen, g.lda * k), b = Random(gen, g.ldb * n);
+        std::vector<float> c(g.ldc * n, -99);
+        Gemm(a.data(), g.lda, b.data(), g.ldb, c.data(), g.ldc, m, k, n);
+        for (int j = 0; j < n; ++j) {
+          for (int i = 0; i < m; ++i) {
+            double s = 0;
+            for (int p = 0; p < k; ++p) s += double(a[p * g.lda + i]) * b[j * g.ldb + p];
+            ASSERT_NEAR(c[j * g.ldc + i], s, 1e-6 * k + 1e-6) << "m " << m << " k " << k << " n " << n << " (" << i << ", " << j << ")";
+          }
+          ASSERT_EQ(c[j * g.ldc + m], -99) << "wrote past row m: m " << m << " k " << k << " n " << n;
+        }
+      }
+}
+
+// What makes batching bit-identical: a sample row's two columns give the same bits alone as at
+// any place in a wider product.
+TEST(KernelsTest, GemmColumnPairIsBitIdenticalAloneAndInAnyPlace) {
+  std::mt19937 gen(6);
+  for (int m : {25, 128, 384}) {
+    const int k = 128, wide = 46;
+    auto a = Random(gen, m * k), b = Random(gen, k * wide);
+    std::vector<float> all(m * wide), pair(2 * m);
+    Gemm(a.data(), m, b.data(), k, all.data(), m, m, k, wide);
+    for (int j = 0; j < wide; j += 2) {
+      Gemm(a.data(), m, b.data() + j * k, k, pair.data(), m, m, k, 2);
+      for (int i = 0; i < 2 * m; ++i) ASSERT_EQ(pair[i], all[j * m + i]) << "m " << m << " columns from " << j << " element " << i;
+    }
+  }
+}
 
 TEST(KernelsTest, HeadScoresMatchADoubleSum) {
   std::mt19937 gen(1);

@@ -1,6 +1,7 @@
 #include "equidiff/gemm.h"
 
 #include "cpu_dispatch.h"
+#include "gemm_simd_kernels.h"
 
 namespace equidiff {
 namespace {
@@ -32,10 +33,8 @@ __attribute__((always_inline)) inline void Block(const float* a, int lda, const 
 }
 
 // The product for one row block: kRowBlock rows x kCols columns of accumulators must fit the
-// vector registers, or the compiler spills them: on an AVX2-only EPYC the AVX-512 block of 32 rows
-// (16 ymm accumulators in 16 registers) made a 20-row denoiser step 2.0x slower than this one. The block size changes which elements share a pass, never an element's order of
-// summation, so every instruction set keeps batching bit-identical. Always inlined: an out-of-line
-// copy would be compiled for the baseline instruction set, not the calling clone's.
+// vector registers, or the compiler spills them. The block size changes which elements share a
+// pass, never an element's order of summation, so batching stays bit-identical.
 template <int kRowBlock>
 __attribute__((always_inline)) inline void GemmBlocked(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
   for (int j = 0; j < n; j += kCols) {
@@ -58,17 +57,10 @@ __attribute__((always_inline)) inline void GemmBlocked(const float* a, int lda, 
   }
 }
 
-// One version per instruction set, each with the row block that fills its registers: 32 zmm on
-// AVX-512 (2 vectors x 4 columns = 8 accumulators of 16 floats), 16 ymm on AVX2 (2 x 4 of 8
-// floats), 16 xmm on SSE2 (2 x 4 of 4 floats).
-__attribute__((target("avx512f"))) void GemmAvx512(const float* a, int lda, const float* b, int ldb, float* c,
-                                                   int ldc, int m, int k, int n) {
-  GemmBlocked<32>(a, lda, b, ldb, c, ldc, m, k, n);
-}
-__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int lda, const float* b, int ldb, float* c,
-                                                  int ldc, int m, int k, int n) {
-  GemmBlocked<16>(a, lda, b, ldb, c, ldc, m, k, n);
-}
+// The baseline version (SSE2: 16 xmm, 2 x 4 accumulators of 4 floats, no fused multiply-add).
+// AVX2 and AVX-512 have intrinsics kernels (gemm_simd_block.h) that hold 2 x 6 and 4 x 6 vector
+// accumulators, which this generic block does not reach through the compiler: 1.8x (AVX2) and
+// 1.9x (AVX-512) as fast for a 20-sample scene.
 void GemmBaseline(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
   GemmBlocked<8>(a, lda, b, ldb, c, ldc, m, k, n);
 }
