@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "Eigen/Core"
+#include "equidiff/blas_threads.h"
 #include "equidiff/engine.h"
 #include "equidiff/kernel_isa.h"
 #include "equidiff/precision.h"
@@ -32,8 +33,13 @@ static Scene MakeScene(std::mt19937& gen, int neighbours) {
   return s;
 }
 
-// Best-of-three fp32 GEMM rate of OpenBLAS on a large square product (all threads).
+// Best-of-three fp32 GEMM rate of OpenBLAS on a large square product (all threads; the engine
+// keeps OpenBLAS at one thread otherwise).
 static double GemmPeak() {
+  SetBlasThreads(static_cast<int>(std::thread::hardware_concurrency()));
+  struct Restore {
+    ~Restore() { SetBlasThreads(1); }
+  } restore;
   const int n = 1536;
   Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n), c(n, n);
   c.noalias() = a * b;

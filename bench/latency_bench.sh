@@ -21,6 +21,7 @@ port=50579
 configs=(
   "defaults (bf16, every CPU)|"
   "fp32, every CPU|--precision fp32"
+  "fp32, every CPU, the earlier 2 ms queue delay|--precision fp32 --max_queue_delay_ms 2"
   "fp32, one thread|--precision fp32 --compute_threads 1 --step_threads 1"
   "bf16, one thread|--compute_threads 1 --step_threads 1"
 )
@@ -42,6 +43,8 @@ done
 import json, os, statistics, sys
 out, repeat, configs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
+flags = next((l.split(":", 1)[1].split() for l in open("/proc/cpuinfo") if l.startswith("flags")), [])
+cpu += ", " + ("AVX-512" + (" with BF16" if "avx512_bf16" in flags else "") if "avx512f" in flags else "AVX2, no AVX-512")
 def cell(i, s, q):
     v = [json.load(open(f"{out}/c{i}_{s}_r{r}.json"))[0]["latency_ms"][q] for r in range(1, repeat + 1)]
     return f"{statistics.median(v):.1f} ({min(v):.1f}–{max(v):.1f})"

@@ -29,6 +29,7 @@ add_library(equidiff_model
   src/diffusion_batch.cc
   src/engine.cc
   src/stats.cc
+  src/blas_threads.cc
   src/file_sha256.cc
 )
 target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

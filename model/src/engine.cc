@@ -3,6 +3,7 @@
 #include <deque>
 
 #include "absl/strings/str_cat.h"
+#include "equidiff/blas_threads.h"
 
 namespace equidiff {
 
@@ -25,6 +26,7 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
   if (!cfg.ok()) return cfg.status();
   auto params = BindModelParams(file, *cfg);
   if (!params.ok()) return params.status();
+  SetBlasThreads(1);  // why: equidiff/blas_threads.h
   auto engine = std::unique_ptr<Engine>(new Engine());
   engine->params_ = std::move(*params);
   if (ResolvePrecision(options.precision) == Precision::kBf16) engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_);

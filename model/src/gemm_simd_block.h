@@ -1,7 +1,8 @@
 // The register-blocked kernel of gemm.h's fixed-order product, written once over a vector type.
 // Included by one .cc file per instruction set (gemm_avx512.cc, gemm_avx2.cc) after it defines
 // EQUIDIFF_SIMD_TARGET (the target attribute) and a traits struct `Simd` with:
-//   V, Mask, kLanes (fp32 lanes), kTiles (vectors of A per register block),
+//   V, Mask, kLanes (fp32 lanes), kTiles (vectors of A per register block: kTiles x 6
+//   accumulators),
 //   Zero(), Load(p), Set1(x), Fma(a, b, acc) = a * b + acc in one rounding,
 //   MaskFor(rows) (the first `rows` lanes, all if rows >= kLanes),
 //   LoadMasked(mask, p) (zeros elsewhere, no access there), Store(p, v), StoreMasked(p, mask, v).
@@ -13,8 +14,6 @@
 // one fused multiply-add each. That is the same instruction sequence in every block shape, so a
 // column's result does not depend on where it sits or on n: what keeps batching bit-identical.
 #pragma once
-
-constexpr int kCols = 6;  // columns per register block: kTiles x 6 accumulators
 
 // C rows [row0, row0 + kLanes R) for N columns. Only the last tile can be partial (`last`: its
 // lanes that hold rows of C); its masked load reads nothing past row m, so A is never read past
@@ -56,19 +55,45 @@ EQUIDIFF_SIMD_TARGET inline void Block(const float* a, int lda, const float* b, 
   }
 }
 
-// One row block over every column: kCols at a time, then 4, 2, 1 for the rest. Each broadcast of
+// Columns [j, j + N) of one row block.
+template <int R, int N, bool kPartial>
+EQUIDIFF_SIMD_TARGET inline void Columns(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int k,
+                                         int row0, typename Simd::Mask last, int j) {
+  Block<R, N, kPartial>(a, lda, b + static_cast<long>(j) * ldb, ldb, c + static_cast<long>(j) * ldc, ldc, k, row0, last);
+}
+
+// One row block over every column. Blocks of 6, except that a remainder of 1-3 columns is merged
+// with the last 6 into two blocks of 3-5: a block of 2 keeps too few multiply-adds in flight (at
+// 20 columns, 6+6+6+2 spent a fifth of the product's time in its last block). Each broadcast of
 // B feeds R fused multiply-adds; A's block is re-read from cache for each column block.
 template <int R, bool kPartial>
 EQUIDIFF_SIMD_TARGET void RowBlock(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k,
                                    int n, int row0) {
   const auto last = Simd::MaskFor(m - (row0 + Simd::kLanes * (R - 1)));
-  auto at = [](int j) { return static_cast<long>(j); };
+  const int tail = n % 6;
+  const int sixes = n / 6 - (n >= 6 && tail >= 1 && tail <= 3 ? 1 : 0);
   int j = 0;
-  for (; j + kCols <= n; j += kCols)
-    Block<R, kCols, kPartial>(a, lda, b + at(j) * ldb, ldb, c + at(j) * ldc, ldc, k, row0, last);
-  for (; j + 4 <= n; j += 4) Block<R, 4, kPartial>(a, lda, b + at(j) * ldb, ldb, c + at(j) * ldc, ldc, k, row0, last);
-  for (; j + 2 <= n; j += 2) Block<R, 2, kPartial>(a, lda, b + at(j) * ldb, ldb, c + at(j) * ldc, ldc, k, row0, last);
-  for (; j < n; ++j) Block<R, 1, kPartial>(a, lda, b + at(j) * ldb, ldb, c + at(j) * ldc, ldc, k, row0, last);
+  for (int s = 0; s < sixes; ++s, j += 6) Columns<R, 6, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j);
+  switch (n - j) {  // 0, 4, 5, 7, 8 or 9 columns left, or n < 6
+    case 9:
+      Columns<R, 5, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j);
+      Columns<R, 4, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j + 5);
+      break;
+    case 8:
+      Columns<R, 4, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j);
+      Columns<R, 4, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j + 4);
+      break;
+    case 7:
+      Columns<R, 4, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j);
+      Columns<R, 3, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j + 4);
+      break;
+    case 5: Columns<R, 5, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j); break;
+    case 4: Columns<R, 4, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j); break;
+    case 3: Columns<R, 3, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j); break;
+    case 2: Columns<R, 2, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j); break;
+    case 1: Columns<R, 1, kPartial>(a, lda, b, ldb, c, ldc, k, row0, last, j); break;
+    default: break;
+  }
 }
 
 // A row block whose last tile is full runs without masks; only the product's last block can be partial.

@@ -18,7 +18,7 @@ ABSL_FLAG(std::string, address, "0.0.0.0:50051", "gRPC listen address");
 ABSL_FLAG(std::string, weights, EQUIDIFF_DEFAULT_WEIGHTS, "EquiDiff weights file (safetensors)");
 ABSL_FLAG(std::string, metrics_address, "0.0.0.0:9090", "Prometheus /metrics HTTP address; empty to disable");
 ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per compute thread)");
-ABSL_FLAG(double, max_queue_delay_ms, 2.0, "how long an idle compute thread waits to fill its first batch");
+ABSL_FLAG(double, max_queue_delay_ms, 0, "how long an idle compute thread waits to fill its first batch (0: start at once; later requests join the running batch at its next step)");
 ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int64_t, max_queue_work, 800000,
           "work waiting to start, in row-steps (sample rows x sampler iterations); beyond it calls get RESOURCE_EXHAUSTED");

@@ -26,7 +26,7 @@ namespace equidiff::server {
 struct SchedulerOptions {
   int max_batch_rows = 320;
   // When a thread is idle, how long it may wait for more requests to fill its first batch.
-  double max_queue_delay_ms = 2.0;
+  double max_queue_delay_ms = 0;
   int max_queue_size = 256;  // requests accepted but not yet admitted
   // Work bound of that queue, in row-steps (sample rows x sampler iterations): what it will
   // cost to run, whatever the mix of samplers (a DDPM row is 200, a DDIM-20 row 20).
