@@ -86,6 +86,26 @@ TEST(KernelsTest, HeadScoresMatchADoubleSum) {
     }
 }
 
+TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
+  std::mt19937 gen(7);
+  for (int count : {1, 2, 7, 8, 9, 16, 17, 33})
+    for (float spread : {0.1f, 5.0f, 40.0f, 200.0f}) {  // 200: some weights underflow to 0
+      auto w = Random(gen, (count + 7) / 8 * 8, -spread, spread);
+      const std::vector<float> scores(w.begin(), w.begin() + count);
+      HeadSoftmax({w.data(), count});
+      double top = scores[0], sum = 0;
+      for (float x : scores) top = std::max<double>(top, x);
+      for (float x : scores) sum += std::exp(x - top);
+      double total = 0;
+      for (int j = 0; j < count; ++j) {
+        const double want = std::exp(scores[j] - top) / sum;
+        EXPECT_NEAR(w[j], want, 2e-7 + 2e-6 * want) << "count " << count << " spread " << spread << " entry " << j;
+        total += w[j];
+      }
+      EXPECT_NEAR(total, 1.0, 1e-5) << "count " << count << " spread " << spread;
+    }
+}
+
 TEST(KernelsTest, HeadValuesMatchADoubleSum) {
   std::mt19937 gen(2);
   for (int g : {1, 3, 8, 13, 32})

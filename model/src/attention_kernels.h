@@ -1,6 +1,6 @@
-// The two halves of one head's attention over [self; memory tokens] for one sample row
-// (docs/model.md#denoiser), as kernels built per instruction set (cpu_dispatch.h). The softmax
-// between them stays in the denoiser. Each output element is summed in a fixed order that does not
+// One head's attention over [self; memory tokens] for one sample row (docs/model.md#denoiser):
+// scores, softmax and weighted sum, as kernels built per instruction set (cpu_dispatch.h). Each
+// output element is summed in a fixed order that does not
 // depend on the batch, so a row's result is the same alone or batched.
 #pragma once
 
@@ -17,6 +17,14 @@ struct HeadScoresArgs {
 
 // scores[0] = <q, k_self> * scale, scores[1 + j] = <q, K_j> * scale (Frobenius over g x 2).
 void HeadScores(const HeadScoresArgs& a);
+
+struct HeadSoftmaxArgs {
+  float* w;   // in: scores; out: their softmax. Holds count rounded up to a multiple of 8 floats.
+  int count;  // >= 1
+};
+
+// w = exp(w - max w) / sum exp(w - max w) over the first count entries.
+void HeadSoftmax(const HeadSoftmaxArgs& a);
 
 struct HeadValuesArgs {
   const float* weights;         // 1 + n softmax weights (self first)

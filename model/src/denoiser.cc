@@ -47,7 +47,7 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   q1u_.resize(2 * c, w);
   relu_.resize(c, w);
   e_.resize(cfg.future_len, w);
-  scores_.resize(1 + cfg.max_neighbours);
+  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8);  // HeadSoftmax works on whole lanes of 8
   gate_.resize(c);
 }
 
@@ -62,7 +62,7 @@ void Denoiser::VnLayerNorm(const Vector& gamma, const Vector& beta, int cols) {
 }
 
 // att_ = concat_h sum_s softmax_s(<Q_h, K_sh>_F / sqrt(2C/H)) Z_sh over s = self + neighbours.
-// The products run in attention_kernels (per instruction set); the softmax here.
+// Scores, softmax and weighted sums run in attention_kernels (per instruction set).
 void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
   const int c = p_.config.channels, heads = p_.config.heads, g = c / heads;
   const float scale = 1.0f / std::sqrt(2.0f * g);
@@ -76,13 +76,11 @@ void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
     const float* qy = qx + ld;
     float* ox = att_.data() + 2 * r * att_.rows();
     float* oy = ox + att_.rows();
-    auto weights = scores_.head(n + 1);
     for (int h = 0; h < heads; ++h) {
       const int o = h * g;
       HeadScores({qx + o, qy + o, qx + c + o, qy + c + o, kt + static_cast<long>(o) * n,
                   kt + static_cast<long>(c + o) * n, g, n, scale, scores_.data()});
-      weights = (weights.array() - weights.maxCoeff()).exp();
-      weights *= 1.0f / weights.sum();
+      HeadSoftmax({scores_.data(), n + 1});
       HeadValues({scores_.data(), qx + 2 * c + o, qy + 2 * c + o, z + o, c, g, n, ox + o, oy + o});
     }
   }

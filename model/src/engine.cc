@@ -16,6 +16,7 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Load(const std::string& path, co
 }
 
 absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, const EngineOptions& options) {
+  SetBlasThreads(1);  // before the load-time tables' products; why: equidiff/blas_threads.h
   auto cfg_it = file.metadata.find("config");
   if (cfg_it == file.metadata.end())
     return absl::InvalidArgumentError("weights: __metadata__ has no 'config' entry");
@@ -26,7 +27,6 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
   if (!cfg.ok()) return cfg.status();
   auto params = BindModelParams(file, *cfg);
   if (!params.ok()) return params.status();
-  SetBlasThreads(1);  // why: equidiff/blas_threads.h
   auto engine = std::unique_ptr<Engine>(new Engine());
   engine->params_ = std::move(*params);
   if (ResolvePrecision(options.precision) == Precision::kBf16) engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_);
