@@ -30,7 +30,10 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                "never saw any test minute of either file"),
               ("scratch_c128_continue", "scratch_c128 trained 3,500 steps further (12,000 in all; "
                                         "training/configs/protocol/scratch_c128_continue.json, AdamW restarted), "
-                                        "validation-selected: never saw any test minute of either file"))
+                                        "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_continue2", "scratch_c128_continue trained 3,000 steps further (15,000 in all; "
+                                         "training/configs/protocol/scratch_c128_continue2.json, AdamW restarted), "
+                                         "validation-selected: never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
