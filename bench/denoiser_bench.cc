@@ -3,6 +3,7 @@
 // runs in fp32 and, where the CPU has AVX512-BF16, right after it in bf16 (docs/precision.md),
 // so the two rates of a line pair come from the same moment of a shared machine.
 // usage: denoiser_bench WEIGHTS   (prints JSON lines, one per configuration and precision)
+#include <immintrin.h>
 #include <sys/resource.h>
 
 #include <chrono>
@@ -17,6 +18,9 @@
 #include "equidiff/precision.h"
 
 using namespace equidiff;
+
+// The FMA-peak helpers pass vectors by value between functions of one target: no ABI is crossed.
+#pragma GCC diagnostic ignored "-Wpsabi"
 using Clock = std::chrono::steady_clock;
 
 static double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
@@ -48,6 +52,47 @@ static double GemmPeak() {
     auto t0 = Clock::now();
     c.noalias() = a * b;
     best = std::max(best, 2.0 * n * n * n / Seconds(t0));
+  }
+  return best;
+}
+
+// The CPU's fp32 multiply-add ceiling at the instruction set the kernels run: 12 independent
+// chains of fused multiply-adds on registers only, on every thread at once, best of three. It is
+// the yardstick OpenBLAS cannot be where OpenBLAS lacks kernels for the CPU (Debian 12's 0.3.21
+// runs its Haswell, AVX2, kernels on AMD Zen 4/5, half their AVX-512 rate).
+template <typename V, V (*Fma)(V, V, V), V (*Set1)(float)>
+__attribute__((always_inline)) inline float FmaChains(long iters) {
+  V acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = Set1(1.0f + 1e-3f * i);
+  const V m = Set1(0.999999f), a = Set1(1e-7f);
+  for (long it = 0; it < iters; ++it)
+    for (int i = 0; i < 12; ++i) acc[i] = Fma(acc[i], m, a);
+  float out = 0;
+  for (int i = 0; i < 12; ++i) out += reinterpret_cast<float*>(&acc[i])[0];
+  return out;
+}
+__attribute__((target("avx512f"))) static __m512 Fma512(__m512 a, __m512 b, __m512 c) { return _mm512_fmadd_ps(a, b, c); }
+__attribute__((target("avx512f"))) static __m512 Set512(float x) { return _mm512_set1_ps(x); }
+__attribute__((target("avx2,fma"))) static __m256 Fma256(__m256 a, __m256 b, __m256 c) { return _mm256_fmadd_ps(a, b, c); }
+__attribute__((target("avx2,fma"))) static __m256 Set256(float x) { return _mm256_set1_ps(x); }
+__attribute__((target("avx512f"))) static float Chains512(long iters) { return FmaChains<__m512, Fma512, Set512>(iters); }
+__attribute__((target("avx2,fma"))) static float Chains256(long iters) { return FmaChains<__m256, Fma256, Set256>(iters); }
+
+static double FmaPeak(int threads) {
+  const KernelIsa isa = SelectedKernelIsa();
+  if (isa == KernelIsa::kBaseline) return 0;
+  const int lanes = isa == KernelIsa::kAvx512 ? 16 : 8;
+  const long iters = 20'000'000;
+  double best = 0;
+  for (int r = 0; r < 3; ++r) {
+    std::vector<std::thread> pool;
+    std::vector<float> sink(threads);
+    auto t0 = Clock::now();
+    for (int t = 0; t < threads; ++t)
+      pool.emplace_back([&, t] { sink[t] = isa == KernelIsa::kAvx512 ? Chains512(iters) : Chains256(iters); });
+    for (auto& th : pool) th.join();
+    best = std::max(best, 2.0 * lanes * 12 * iters * threads / Seconds(t0));
+    if (sink[0] == 12345.0f) std::printf(" ");  // keeps the chains' results alive
   }
   return best;
 }
@@ -85,11 +130,13 @@ int main(int argc, char** argv) {
   else std::fprintf(stderr, "bf16 not available here: fp32 rows only\n");
   const ModelConfig& cfg = (*engine)->config();
   const double peak = GemmPeak();
-  std::printf("{\"gemm_peak_flops\": %.4g, \"kernel_isa\": \"%s\"}\n", peak, KernelIsaName(SelectedKernelIsa()));
+  const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  const double fma_peak = FmaPeak(cores);
+  std::printf("{\"gemm_peak_flops\": %.4g, \"fma_peak_flops\": %.4g, \"kernel_isa\": \"%s\"}\n", peak, fma_peak,
+              KernelIsaName(SelectedKernelIsa()));
   std::mt19937 gen(1);
   Schedule ddpm = DdpmSchedule(cfg);
   const double c = cfg.channels;
-  const int cores = static_cast<int>(std::thread::hardware_concurrency());
   // Multiply-adds x 2 per sample-step: the GEMMs on the 2 columns of a row, plus attention.
   auto flops = [&](int neighbours) {
     return 2.0 * 2 * (c * cfg.input_rows() + cfg.blocks * 7 * c * c + cfg.future_len * c) +
@@ -103,9 +150,10 @@ int main(int argc, char** argv) {
         for (const Engine* e : engines) {
           const double rate = StepRate(*e, ctx, ddpm, rows, threads);
           std::printf("{\"precision\": \"%s\", \"threads\": %d, \"neighbours\": %d, \"rows\": %d, "
-                      "\"sample_steps_per_s\": %.1f, \"flops_per_sample_step\": %.0f, \"fraction_of_gemm_peak\": %.3f}\n",
+                      "\"sample_steps_per_s\": %.1f, \"flops_per_sample_step\": %.0f, \"fraction_of_gemm_peak\": %.3f, "
+                      "\"fraction_of_fma_peak\": %.3f}\n",
                       PrecisionName(e->precision()), threads, neighbours, rows, rate, flops(neighbours),
-                      rate * flops(neighbours) / peak);
+                      rate * flops(neighbours) / peak, fma_peak > 0 ? rate * flops(neighbours) / fma_peak : 0.0);
           std::fflush(stdout);
         }
       }

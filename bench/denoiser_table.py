@@ -44,15 +44,16 @@ def cpp_table(runs, precision, cores):
     ort_head = "ONNX Runtime"
     lines = [f"| neighbours | rows | C++ 1 thread | C++ {cores} threads | {ort_head} 1 thread | "
              f"{ort_head} {cores} threads | C++ / ONNX Runtime, 1 thread | C++ / ONNX Runtime, {cores} threads | "
-             f"fraction of GEMM peak (C++ {cores} threads) |", "| --- " * 9 + "|"]
+             f"fraction of GEMM peak (C++ {cores} threads) | fraction of FMA peak (C++ {cores} threads) |", "| --- " * 10 + "|"]
     shapes = sorted({(n, rows) for run in cpp for (_, n, rows) in run})
     for n, rows in shapes:
         rng = range(len(runs))
         c1, cn = [rate(i, 1, n, rows) for i in rng], [rate(i, cores, n, rows) for i in rng]
         o1, on = [ort[i].get((1, n, rows)) for i in rng], [ort[i].get((cores, n, rows)) for i in rng]
         frac = [cpp[i].get((cores, n, rows), {}).get("fraction_of_gemm_peak") for i in rng]
+        frac_fma = [cpp[i].get((cores, n, rows), {}).get("fraction_of_fma_peak") or None for i in rng]
         lines.append(f"| {n} | {rows} | {cell(c1)} | {cell(cn)} | {cell(o1)} | {cell(on)} | "
-                     f"{cell(list(map(ratio, c1, o1)), 2)} | {cell(list(map(ratio, cn, on)), 2)} | {cell(frac, 2)} |")
+                     f"{cell(list(map(ratio, c1, o1)), 2)} | {cell(list(map(ratio, cn, on)), 2)} | {cell(frac, 2)} | {cell(frac_fma, 2)} |")
     return lines
 
 
@@ -80,8 +81,12 @@ def main(out, nruns, ort_note):
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     cores = os.cpu_count()
     peak = [r["gemm_peak_flops"] / 1e9 for run in runs for r in run["cpp"] if "gemm_peak_flops" in r]
-    lines = [f"Machine: {cpu}, {cores} cores; {nruns} run(s), cells are the median (min–max) over runs.",
+    fma = [r["fma_peak_flops"] / 1e9 for run in runs for r in run["cpp"] if r.get("fma_peak_flops")]
+    isa = next((r["kernel_isa"] for run in runs for r in run["cpp"] if "kernel_isa" in r), "?")
+    lines = [f"Machine: {cpu}, {cores} cores, kernels {isa}; {nruns} run(s), cells are the median (min–max) over runs.",
              f"GEMM peak (OpenBLAS sgemm 1536^3, all cores): {cell(peak, 1)} GFLOP/s."]
+    if fma:
+        lines.append(f"FMA peak (registers only, {isa} fused multiply-adds, all cores): {cell(fma, 1)} GFLOP/s.")
     if ort_note:
         lines.append(f"ONNX Runtime NOT MEASURED: {ort_note}.")
     checks = [r["max_abs_diff"] for run in runs for r in run["ort"] if "max_abs_diff" in r]
