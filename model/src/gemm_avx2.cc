@@ -27,13 +27,9 @@ struct Simd {
   EQUIDIFF_SIMD_TARGET static void StoreMasked(float* p, Mask m, V v) { _mm256_maskstore_ps(p, m, v); }
 };
 
-#include "gemm_simd_block.h"
-
 }  // namespace
 
-EQUIDIFF_SIMD_TARGET void GemmAvx2(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m,
-                                   int k, int n) {
-  BlockedGemm(a, lda, b, ldb, c, ldc, m, k, n);
-}
+#define EQUIDIFF_SIMD_GEMM GemmAvx2
+#include "gemm_simd_block.h"
 
 }  // namespace equidiff

@@ -26,13 +26,9 @@ struct Simd {
   EQUIDIFF_SIMD_TARGET static void StoreMasked(float* p, Mask m, V v) { _mm512_mask_storeu_ps(p, m, v); }
 };
 
-#include "gemm_simd_block.h"
-
 }  // namespace
 
-EQUIDIFF_SIMD_TARGET void GemmAvx512(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m,
-                                     int k, int n) {
-  BlockedGemm(a, lda, b, ldb, c, ldc, m, k, n);
-}
+#define EQUIDIFF_SIMD_GEMM GemmAvx512
+#include "gemm_simd_block.h"
 
 }  // namespace equidiff

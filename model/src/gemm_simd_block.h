@@ -8,12 +8,15 @@
 //   LoadMasked(mask, p) (zeros elsewhere, no access there), Store(p, v), StoreMasked(p, mask, v).
 // Intrinsics can only be inlined into code compiled for their instruction set, so the kernel is
 // compiled in each including file under that file's target attribute, not shared as a template
-// across files. Include it inside the file's anonymous namespace, after `Simd`.
+// across files. Include it inside namespace equidiff, after `Simd` (in the file's anonymous
+// namespace) and after defining EQUIDIFF_SIMD_GEMM, the name of the entry point it defines.
 //
 // Summation order: every element of C has its own accumulator and takes k = 0, 1, ... in order,
 // one fused multiply-add each. That is the same instruction sequence in every block shape, so a
 // column's result does not depend on where it sits or on n: what keeps batching bit-identical.
 #pragma once
+
+namespace {
 
 // C rows [row0, row0 + kLanes R) for N columns. Only the last tile can be partial (`last`: its
 // lanes that hold rows of C); its masked load reads nothing past row m, so A is never read past
@@ -118,4 +121,11 @@ EQUIDIFF_SIMD_TARGET void BlockedGemm(const float* a, int lda, const float* b, i
     case 1: RowBlock<1>(a, lda, b, ldb, c, ldc, m, k, n, row0); break;
     default: break;
   }
+}
+
+}  // namespace
+
+EQUIDIFF_SIMD_TARGET void EQUIDIFF_SIMD_GEMM(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m,
+                                            int k, int n) {
+  BlockedGemm(a, lda, b, ldb, c, ldc, m, k, n);
 }
