@@ -6,6 +6,8 @@ noise from the same seeded generator and trains on its contiguous shard of it; D
 gradients, so with equal shards the update is the one a single process makes on the whole batch.
 """
 import os
+import sys
+import threading
 from dataclasses import dataclass
 
 import torch
@@ -101,6 +103,27 @@ def barrier(rt):
         dist.barrier()
 
 
+# How long leaving the process group may take before the rank gives up on it.
+LEAVE_TIMEOUT_S = 60
+
+
 def stop(rt):
-    if rt.distributed:
-        dist.destroy_process_group()
+    """Leaves the process group and ends the process (when distributed): every rank is done.
+
+    destroy_process_group() and interpreter shutdown after a gloo group hang with a small
+    probability (pytorch/pytorch#75097): a CI run's two-process test rank printed "done" and
+    then never exited. So the ranks meet at a barrier first, the destroy runs with a time
+    limit, and the process exits with os._exit(0) once its output is flushed: nothing is left
+    to do, and torchrun sees every rank end."""
+    if not rt.distributed:
+        return
+    dist.barrier()
+    leaving = threading.Thread(target=dist.destroy_process_group, daemon=True)
+    leaving.start()
+    leaving.join(LEAVE_TIMEOUT_S)
+    if leaving.is_alive():
+        print(f"rank {rt.rank}: destroy_process_group did not return within {LEAVE_TIMEOUT_S} s; exiting anyway",
+              file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
