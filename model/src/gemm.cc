@@ -59,8 +59,8 @@ __attribute__((always_inline)) inline void GemmBlocked(const float* a, int lda, 
 
 // The baseline version (SSE2: 16 xmm, 2 x 4 accumulators of 4 floats, no fused multiply-add).
 // AVX2 and AVX-512 have intrinsics kernels (gemm_simd_block.h) that hold 2 x 6 and 4 x 6 vector
-// accumulators, which this generic block does not reach through the compiler: 1.8x (AVX2) and
-// 1.9x (AVX-512) as fast for a 20-sample scene.
+// accumulators, which this generic block does not reach through the compiler: on AVX-512 the
+// products ran 2.1-2.5x as fast as this block compiled for it (docs/benchmarks.md), on AVX2 1.05-1.1x.
 void GemmBaseline(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
   GemmBlocked<8>(a, lda, b, ldb, c, ldc, m, k, n);
 }
