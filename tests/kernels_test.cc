@@ -1,4 +1,4 @@
-// The vector kernels of the denoiser (equidiff/gemm.h, model/src/attention_kernels.h, vn_kernels.h) against plain
+// The kernels of the denoiser (equidiff/gemm.h, model/src/attention_kernels.h, vn_kernels.h) against plain
 // double-precision references, at sizes with and without vector tails (the shipped and fixture
 // models only have channel counts that are multiples of 8). ctest runs this file under every
 // EQUIDIFF_KERNELS level too, so each instruction-set version is checked.
@@ -31,10 +31,10 @@ struct GemmCase {
 TEST(KernelsTest, GemmMatchesADoubleSum) {
   std::mt19937 gen(5);
   // Row counts around the AVX-512 tile (16) and block (64), the model's 25-row output map and
-  // 39-wide lift, and column counts (even, as gemm.h asks) across register blocks and tails.
+  // 39-wide lift, and column counts across register blocks and tails.
   for (int m : {1, 15, 16, 17, 25, 48, 63, 64, 65, 128, 200, 384})
     for (int k : {1, 39, 128})
-      for (int n : {2, 4, 6, 8, 10, 12, 14, 40}) {
+      for (int n : {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 40}) {
         const GemmCase g{m, k, n, m + 3, k + 2, m + 1};
         auto a = Random(gen, g.lda * k), b = Random(gen, g.ldb * n);
         std::vector<float> c(g.ldc * n, -99);
@@ -50,40 +50,35 @@ TEST(KernelsTest, GemmMatchesADoubleSum) {
       }
 }
 
-// What makes batching bit-identical: a sample row's two columns give the same bits alone as at
-// any place in a wider product.
-TEST(KernelsTest, GemmColumnPairIsBitIdenticalAloneAndInAnyPlace) {
+// What makes batching bit-identical: a column gives the same bits alone as at any place in a
+// wider product (the attention's products have one column per sample row; the channel maps two).
+TEST(KernelsTest, GemmColumnIsBitIdenticalAloneAndInAnyPlace) {
   std::mt19937 gen(6);
   for (int m : {25, 128, 384}) {
     const int k = 128, wide = 46;
     auto a = Random(gen, m * k), b = Random(gen, k * wide);
-    std::vector<float> all(m * wide), pair(2 * m);
+    std::vector<float> all(m * wide), alone(m), pair(2 * m);
     Gemm(a.data(), m, b.data(), k, all.data(), m, m, k, wide);
-    for (int j = 0; j < wide; j += 2) {
+    for (int j = 0; j < wide; ++j) {
+      Gemm(a.data(), m, b.data() + j * k, k, alone.data(), m, m, k, 1);
+      for (int i = 0; i < m; ++i) ASSERT_EQ(alone[i], all[j * m + i]) << "m " << m << " column " << j << " row " << i;
+      if (j + 1 == wide) continue;
       Gemm(a.data(), m, b.data() + j * k, k, pair.data(), m, m, k, 2);
       for (int i = 0; i < 2 * m; ++i) ASSERT_EQ(pair[i], all[j * m + i]) << "m " << m << " columns from " << j << " element " << i;
     }
   }
 }
 
-TEST(KernelsTest, HeadScoresMatchADoubleSum) {
+TEST(KernelsTest, SelfScoreMatchesADoubleSum) {
   std::mt19937 gen(1);
-  for (int g : {1, 3, 8, 13, 32})
-    for (int n : {0, 1, 7, 8, 9, 17, 32}) {
-      auto q = Random(gen, 2 * g), k = Random(gen, 2 * g), kt = Random(gen, 2 * g * std::max(n, 1));
-      std::vector<float> scores(1 + n, -99);
-      const float scale = 0.3f;
-      HeadScores({q.data(), q.data() + g, k.data(), k.data() + g, kt.data(), kt.data() + g * n, g, n, scale, scores.data()});
-      double self = 0;
-      for (int i = 0; i < 2 * g; ++i) self += double(q[i]) * k[i];
-      EXPECT_NEAR(scores[0], self * scale, kTol) << "g " << g << " n " << n;
-      for (int j = 0; j < n; ++j) {
-        double s = 0;
-        for (int d = 0; d < 2; ++d)
-          for (int i = 0; i < g; ++i) s += double(q[d * g + i]) * kt[(d * g + i) * n + j];
-        EXPECT_NEAR(scores[1 + j], s * scale, kTol) << "g " << g << " n " << n << " token " << j;
-      }
-    }
+  for (int g : {1, 3, 8, 13, 31, 32, 33, 64, 70}) {
+    auto q = Random(gen, 2 * g), k = Random(gen, 2 * g);
+    float score = -99;
+    SelfScore({q.data(), q.data() + g, k.data(), k.data() + g, g, 0.3f, &score});
+    double want = 0;
+    for (int i = 0; i < 2 * g; ++i) want += double(q[i]) * k[i];
+    EXPECT_NEAR(score, want * 0.3, kTol) << "g " << g;
+  }
 }
 
 TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
@@ -103,26 +98,6 @@ TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
         total += w[j];
       }
       EXPECT_NEAR(total, 1.0, 1e-5) << "count " << count << " spread " << spread;
-    }
-}
-
-TEST(KernelsTest, HeadValuesMatchADoubleSum) {
-  std::mt19937 gen(2);
-  for (int g : {1, 3, 8, 13, 32})
-    for (int n : {0, 1, 9, 32}) {
-      const int ldz = g + 5;  // the head's channels sit inside a taller matrix
-      auto w = Random(gen, 1 + n, 0, 1), zself = Random(gen, 2 * g), z = Random(gen, ldz * 2 * std::max(n, 1));
-      std::vector<float> ox(g, -99), oy(g, -99);
-      HeadValues({w.data(), zself.data(), zself.data() + g, z.data(), ldz, g, n, ox.data(), oy.data()});
-      for (int i = 0; i < g; ++i) {
-        double x = double(w[0]) * zself[i], y = double(w[0]) * zself[g + i];
-        for (int j = 0; j < n; ++j) {
-          x += double(w[1 + j]) * z[2 * j * ldz + i];
-          y += double(w[1 + j]) * z[(2 * j + 1) * ldz + i];
-        }
-        EXPECT_NEAR(ox[i], x, kTol) << "g " << g << " n " << n << " channel " << i;
-        EXPECT_NEAR(oy[i], y, kTol) << "g " << g << " n " << n << " channel " << i;
-      }
     }
 }
 

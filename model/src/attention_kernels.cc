@@ -6,23 +6,9 @@
 namespace equidiff {
 namespace {
 
-// Four partial sums, combined in one fixed order: a single accumulator made every score a chain
-// of 2g dependent multiply-adds (latency bound: the scores were the denoiser's largest cost after
-// the products). Partial sum p takes the channels i = p (mod 4); so a token's sum has the same
-// order in any batch, as before.
+// Four partial sums, combined in one fixed order: a single accumulator made the score a chain of
+// 2g dependent multiply-adds. Partial p takes the lanes of channels i = 8p .. 8p + 7 (mod 32).
 constexpr int kPartials = 4;
-
-// Tokens t of one lane group: sum over i of q[i] * rows[i * n + t], into the partials.
-__attribute__((always_inline)) inline void TokenLanes(const float* q, const float* rows, int g, int n, V8* acc) {
-  int i = 0;
-  for (; i + kPartials <= g; i += kPartials)
-    for (int p = 0; p < kPartials; ++p) acc[p] += q[i + p] * Load8(rows + static_cast<long>(i + p) * n);
-  for (; i < g; ++i) acc[i % kPartials] += q[i] * Load8(rows + static_cast<long>(i) * n);
-}
-
-__attribute__((always_inline)) inline void TokenScalar(const float* q, const float* rows, int g, int n, float* acc) {
-  for (int i = 0; i < g; ++i) acc[i % kPartials] += q[i] * rows[static_cast<long>(i) * n];
-}
 
 // <q, k> over g channels: lanes of 8 channels into four vector partials, the rest scalar.
 __attribute__((always_inline)) inline void SelfDot(const float* q, const float* k, int g, V8* acc, float* tail) {
@@ -37,26 +23,12 @@ __attribute__((always_inline)) inline float Lanes(V8 v) {
   return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
 }
 
-__attribute__((always_inline)) inline void HeadScoresBody(const HeadScoresArgs& a) {
-  V8 self[kPartials] = {};
-  float self_tail = 0;
-  SelfDot(a.qx, a.kx, a.g, self, &self_tail);
-  SelfDot(a.qy, a.ky, a.g, self, &self_tail);
-  a.scores[0] = (Lanes((self[0] + self[1]) + (self[2] + self[3])) + self_tail) * a.scale;
-  // Token-major keys: every token's score is its own lane, summed over x components then y.
-  int j = 0;
-  for (; j + 8 <= a.n; j += 8) {
-    V8 acc[kPartials] = {};
-    TokenLanes(a.qx, a.tokens_kx + j, a.g, a.n, acc);
-    TokenLanes(a.qy, a.tokens_ky + j, a.g, a.n, acc);
-    Store8(a.scores + 1 + j, ((acc[0] + acc[1]) + (acc[2] + acc[3])) * a.scale);
-  }
-  for (; j < a.n; ++j) {
-    float acc[kPartials] = {};
-    TokenScalar(a.qx, a.tokens_kx + j, a.g, a.n, acc);
-    TokenScalar(a.qy, a.tokens_ky + j, a.g, a.n, acc);
-    a.scores[1 + j] = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * a.scale;
-  }
+__attribute__((always_inline)) inline void SelfScoreBody(const SelfScoreArgs& a) {
+  V8 acc[kPartials] = {};
+  float tail = 0;
+  SelfDot(a.qx, a.kx, a.g, acc, &tail);
+  SelfDot(a.qy, a.ky, a.g, acc, &tail);
+  *a.out = (Lanes((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail) * a.scale;
 }
 
 // exp(x) for x <= 0 (softmax inputs minus their maximum), eight lanes: x = k ln 2 + r with
@@ -113,39 +85,9 @@ __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs
   for (int j = 0; j < a.count; j += 8) Store8(a.w + j, Load8(a.w + j) * inv);
 }
 
-// Channels i .. i+7 (x and y) of the weighted sum, held in registers across every token.
-__attribute__((always_inline)) inline void ValuesLanes(const HeadValuesArgs& a, int i) {
-  V8 ax = a.weights[0] * Load8(a.zx + i), ay = a.weights[0] * Load8(a.zy + i);
-  for (int j = 0; j < a.n; ++j) {
-    const float* zx = a.tokens_z + static_cast<long>(2 * j) * a.ldz + i;
-    ax += a.weights[1 + j] * Load8(zx);
-    ay += a.weights[1 + j] * Load8(zx + a.ldz);
-  }
-  Store8(a.outx + i, ax);
-  Store8(a.outy + i, ay);
-}
-
-__attribute__((always_inline)) inline void ValuesScalar(const HeadValuesArgs& a, int i) {
-  float ax = a.weights[0] * a.zx[i], ay = a.weights[0] * a.zy[i];
-  for (int j = 0; j < a.n; ++j) {
-    const float* zx = a.tokens_z + static_cast<long>(2 * j) * a.ldz + i;
-    ax += a.weights[1 + j] * zx[0];
-    ay += a.weights[1 + j] * zx[a.ldz];
-  }
-  a.outx[i] = ax;
-  a.outy[i] = ay;
-}
-
-__attribute__((always_inline)) inline void HeadValuesBody(const HeadValuesArgs& a) {
-  int i = 0;
-  for (; i + 8 <= a.g; i += 8) ValuesLanes(a, i);
-  for (; i < a.g; ++i) ValuesScalar(a, i);
-}
-
 }  // namespace
 
-EQUIDIFF_DISPATCHED_KERNEL(HeadScores, HeadScoresArgs, HeadScoresBody)
+EQUIDIFF_DISPATCHED_KERNEL(SelfScore, SelfScoreArgs, SelfScoreBody)
 EQUIDIFF_DISPATCHED_KERNEL(HeadSoftmax, HeadSoftmaxArgs, HeadSoftmaxBody)
-EQUIDIFF_DISPATCHED_KERNEL(HeadValues, HeadValuesArgs, HeadValuesBody)
 
 }  // namespace equidiff

@@ -47,7 +47,12 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   q1u_.resize(2 * c, w);
   relu_.resize(c, w);
   e_.resize(cfg.future_len, w);
-  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8);  // HeadSoftmax works on whole lanes of 8
+  const int g = c / cfg.heads, tokens = std::max(1, cfg.max_neighbours);
+  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8, max_rows);  // HeadSoftmax works on whole lanes of 8
+  token_x_.resize(tokens, max_rows);
+  token_y_.resize(tokens, max_rows);
+  value_x_.resize(g, max_rows);
+  value_y_.resize(g, max_rows);
   gate_.resize(c);
 }
 
@@ -62,26 +67,55 @@ void Denoiser::VnLayerNorm(const Vector& gamma, const Vector& beta, int cols) {
 }
 
 // att_ = concat_h sum_s softmax_s(<Q_h, K_sh>_F / sqrt(2C/H)) Z_sh over s = self + neighbours.
-// Scores, softmax and weighted sums run in attention_kernels (per instruction set).
+// The rows of one scene share its memory tokens, so per head their scores against the tokens
+// and the tokens' weighted values are products over all of those rows at once (the fixed-order
+// GEMM: each row is a column, whose result does not depend on the others); the self terms and
+// the softmax run per row (attention_kernels). Done row by row, every score was a chain of
+// dependent multiply-adds and every row re-read the scene's keys.
 void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
-  const int c = p_.config.channels, heads = p_.config.heads, g = c / heads;
+  for (int r0 = 0; r0 < count;) {
+    int r1 = r0 + 1;
+    while (r1 < count && rows[r1].ctx == rows[r0].ctx) ++r1;
+    for (int h = 0; h < p_.config.heads; ++h) SceneHead(block, *rows[r0].ctx, h, r0, r1 - r0);
+    r0 = r1;
+  }
+}
+
+void Denoiser::SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols) {
+  const int c = p_.config.channels, g = c / p_.config.heads, o = head * g, n = ctx.num_neighbours;
   const float scale = 1.0f / std::sqrt(2.0f * g);
-  const long ld = qkz_.rows();
-  for (int r = 0; r < count; ++r) {
-    const SceneContext& ctx = *rows[r].ctx;
-    const int n = ctx.num_neighbours;
-    const float* kt = ctx.mem_kt[block].data();  // n x 2c, token-major
-    const float* z = ctx.mem_z[block].data();    // c x 2n
-    const float* qx = qkz_.data() + 2 * r * ld;
-    const float* qy = qx + ld;
-    float* ox = att_.data() + 2 * r * att_.rows();
+  const int ld = static_cast<int>(qkz_.rows()), lds = static_cast<int>(scores_.rows());
+  const float* kt = ctx.mem_kt[block].data();  // n x 2c, token-major: channel i's tokens at [i * n]
+  const float* z = ctx.mem_z[block].data();    // c x 2n: token j's x at column 2j, y at 2j + 1
+  const float* q = qkz_.data() + static_cast<long>(2 * r0) * ld;  // row r0's x column, then its y
+  if (n > 0) {
+    // Token scores: (n x g keys) * (g x cols queries), x half and y half, summed and scaled.
+    const int ldt = static_cast<int>(token_x_.rows());
+    Gemm(kt + static_cast<long>(o) * n, n, q + o, 2 * ld, token_x_.data(), ldt, n, g, cols);
+    Gemm(kt + static_cast<long>(c + o) * n, n, q + ld + o, 2 * ld, token_y_.data(), ldt, n, g, cols);
+  }
+  for (int j = 0; j < cols; ++j) {
+    const float* qx = q + static_cast<long>(2 * j) * ld;
+    float* s = &scores_(0, j);
+    SelfScore({qx + o, qx + ld + o, qx + c + o, qx + ld + c + o, g, scale, s});
+    for (int t = 0; t < n; ++t) s[1 + t] = (token_x_(t, j) + token_y_(t, j)) * scale;
+    HeadSoftmax({s, n + 1});
+  }
+  if (n > 0) {
+    // The tokens' values weighted: (g x n values) * (n x cols weights), x and y components.
+    const int ldv = static_cast<int>(value_x_.rows());
+    Gemm(z + o, 2 * c, scores_.data() + 1, lds, value_x_.data(), ldv, g, n, cols);
+    Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, value_y_.data(), ldv, g, n, cols);
+  }
+  for (int j = 0; j < cols; ++j) {
+    const float w0 = scores_(0, j);
+    const float* zx = q + static_cast<long>(2 * j) * ld + 2 * c + o;  // the row's own value
+    const float* zy = zx + ld;
+    float* ox = att_.data() + static_cast<long>(2 * (r0 + j)) * att_.rows() + o;
     float* oy = ox + att_.rows();
-    for (int h = 0; h < heads; ++h) {
-      const int o = h * g;
-      HeadScores({qx + o, qy + o, qx + c + o, qy + c + o, kt + static_cast<long>(o) * n,
-                  kt + static_cast<long>(c + o) * n, g, n, scale, scores_.data()});
-      HeadSoftmax({scores_.data(), n + 1});
-      HeadValues({scores_.data(), qx + 2 * c + o, qy + 2 * c + o, z + o, c, g, n, ox + o, oy + o});
+    for (int i = 0; i < g; ++i) {
+      ox[i] = (n > 0 ? value_x_(i, j) : 0.0f) + w0 * zx[i];
+      oy[i] = (n > 0 ? value_y_(i, j) : 0.0f) + w0 * zy[i];
     }
   }
 }

@@ -38,12 +38,13 @@ __attribute__((always_inline)) inline void Block(const float* a, int lda, const 
 template <int kRowBlock>
 __attribute__((always_inline)) inline void GemmBlocked(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n) {
   for (int j = 0; j < n; j += kCols) {
-    // A last pair of columns (n is even) fills the group twice; both copies write equal values.
-    const int j2 = j + 2 < n ? j + 2 : j;
-    const float* bs[kCols] = {b + static_cast<long>(j) * ldb, b + static_cast<long>(j + 1) * ldb,
-                              b + static_cast<long>(j2) * ldb, b + static_cast<long>(j2 + 1) * ldb};
-    float* cs[kCols] = {c + static_cast<long>(j) * ldc, c + static_cast<long>(j + 1) * ldc,
-                        c + static_cast<long>(j2) * ldc, c + static_cast<long>(j2 + 1) * ldc};
+    // Columns past the last fill the group with copies of it; every copy writes equal values.
+    int col[kCols];
+    for (int q = 0; q < kCols; ++q) col[q] = j + q < n ? j + q : n - 1;
+    const float* bs[kCols] = {b + static_cast<long>(col[0]) * ldb, b + static_cast<long>(col[1]) * ldb,
+                              b + static_cast<long>(col[2]) * ldb, b + static_cast<long>(col[3]) * ldb};
+    float* cs[kCols] = {c + static_cast<long>(col[0]) * ldc, c + static_cast<long>(col[1]) * ldc,
+                        c + static_cast<long>(col[2]) * ldc, c + static_cast<long>(col[3]) * ldc};
     int i = 0;
     for (; i + kRowBlock <= m; i += kRowBlock) {
       const float* bi[kCols] = {bs[0], bs[1], bs[2], bs[3]};

@@ -44,6 +44,8 @@ class Denoiser {
  private:
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
   void Attention(int block, const DenoiseRow* rows, int count);
+  // One head of Attention for rows [r0, r0 + cols), which share one scene's memory tokens.
+  void SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols);
   void VnRelu(int cols);
   // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
   void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);
@@ -53,7 +55,10 @@ class Denoiser {
   int max_rows_;
   std::vector<uint32_t> bf16_scratch_;  // one pass of activation columns as bf16 pairs
   Matrix xin_, x_, xt_, qkz_, att_, tmp_, q1u_, relu_, e_;
-  Vector scores_;  // (1 + max neighbours) per head
+  // Per head, for the rows of one scene: scores_ column j holds row j's [self; tokens] scores and
+  // then their softmax (rows rounded up to 8 for the softmax kernel); token_x_/token_y_ the
+  // tokens' scores from the x and y halves, value_x_/value_y_ the tokens' weighted values.
+  Matrix scores_, token_x_, token_y_, value_x_, value_y_;
   Vector gate_;    // C: one row's branch gate
 };
 

@@ -20,8 +20,9 @@ struct SceneContext {
   Vector fuse_in, fuse_out;
   std::vector<Vector> gates;        // per block, 2C
   // Per block, the memory tokens' keys and values. Keys are token-major, N x 2C (column d*C + i:
-  // component d of channel i for every token), so each token's score is its own vector lane;
-  // values are C x 2N (token j in columns 2j, 2j+1), so a weighted sum runs down channels.
+  // component d of channel i for every token) and values C x 2N (token j in columns 2j, 2j+1):
+  // each head's slice of either is the A operand of a fixed-order GEMM over the scene's rows
+  // (scores: tokens x channels; weighted values: channels x tokens; denoiser.cc).
   std::vector<Matrix> mem_kt, mem_z;
 };
 

@@ -9,7 +9,7 @@
 
 namespace equidiff {
 
-// Column-major A (m x k, leading dim lda), B (k x n, ldb), C (m x n, ldc); n must be even.
+// Column-major A (m x k, leading dim lda), B (k x n, ldb), C (m x n, ldc); m, n >= 1.
 void Gemm(const float* a, int lda, const float* b, int ldb, float* c, int ldc, int m, int k, int n);
 
 }  // namespace equidiff
