@@ -87,6 +87,7 @@ TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
     for (float spread : {0.1f, 5.0f, 40.0f, 200.0f}) {  // 200: some weights underflow to 0
       auto w = Random(gen, (count + 7) / 8 * 8, -spread, spread);
       const std::vector<float> scores(w.begin(), w.begin() + count);
+      for (size_t j = count; j < w.size(); ++j) w[j] = std::nanf("");  // the buffer's tail may hold anything
       HeadSoftmax({w.data(), count});
       double top = scores[0], sum = 0;
       for (float x : scores) top = std::max<double>(top, x);
@@ -99,6 +100,13 @@ TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
       }
       EXPECT_NEAR(total, 1.0, 1e-5) << "count " << count << " spread " << spread;
     }
+}
+
+// A NaN score must not come out as a finite weight (the server refuses non-finite results).
+TEST(KernelsTest, HeadSoftmaxKeepsANaNScoreNaN) {
+  std::vector<float> w = {0.5f, std::nanf(""), -1.0f, 0, 0, 0, 0, 0};
+  HeadSoftmax({w.data(), 3});
+  EXPECT_TRUE(std::isnan(w[1]));
 }
 
 TEST(KernelsTest, VnLayerNormMatchesADoubleReference) {

@@ -33,10 +33,12 @@ __attribute__((always_inline)) inline void SelfScoreBody(const SelfScoreArgs& a)
 
 // exp(x) for x <= 0 (softmax inputs minus their maximum), eight lanes: x = k ln 2 + r with
 // |r| <= ln 2 / 2, exp(r) by Cephes' degree-5 polynomial (about 1 ulp), times 2^k through the
-// exponent bits. Below -87 the result is 0 instead of a denormal.
+// exponent bits. Below -87 the result is 0 instead of a denormal; a NaN stays NaN. Inputs are
+// clamped before the float-to-int conversion, which is undefined for NaN and out-of-range values.
 typedef int V8i __attribute__((vector_size(32), aligned(4)));
 __attribute__((always_inline)) inline V8 ExpNonPositive(V8 x) {
-  const V8 lo = x < -87.0f ? V8{} - 87.0f : x;  // (vector ?: needs both sides vectors)
+  const V8i in_range = x >= -87.0f;          // false for NaN too
+  const V8 lo = in_range ? x : V8{} - 87.0f;  // (vector ?: needs vectors on both sides)
   V8 t = lo * 1.44269504088896341f + 0.5f;
   V8i k = __builtin_convertvector(t, V8i);
   V8 kf = __builtin_convertvector(k, V8);
@@ -51,33 +53,26 @@ __attribute__((always_inline)) inline V8 ExpNonPositive(V8 x) {
   y = y * r + 1.6666665459e-1f;
   y = y * r + 5.0000001201e-1f;
   y = y * (r * r) + r + 1.0f;
-  const V8i bits = (k + 127) << 23;
-  V8 scale;
-  __builtin_memcpy(&scale, &bits, sizeof scale);
-  const V8i keep = x >= -87.0f;
-  V8 out = y * scale;
-  V8i out_bits;
-  __builtin_memcpy(&out_bits, &out, sizeof out);
-  out_bits &= keep;
-  __builtin_memcpy(&out, &out_bits, sizeof out);
-  return out;
+  const V8i bits = (k + 127) << 23;  // k in [-126, 0]: a normal power of two
+  V8 two_k;
+  __builtin_memcpy(&two_k, &bits, sizeof two_k);
+  const V8 out = in_range ? y * two_k : V8{};
+  return x != x ? x : out;
 }
 
-// In place over w[0, count): w = exp(w - max w) / sum. Lanes past count (the buffer holds
-// count rounded up to 8) are zeroed before the sum, which adds the lane-wise partials in a fixed
-// order, so the weights depend only on the scores.
+// In place over w[0, count): w = exp(w - max w) / sum. Lanes past count (the buffer holds count
+// rounded up to 8; they may hold anything) are set to the maximum before exp and to 0 after it,
+// so the sum, which adds the lane-wise partials in a fixed order, depends only on the scores.
 __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs& a) {
   float top = a.w[0];
   for (int j = 1; j < a.count; ++j) top = a.w[j] > top ? a.w[j] : top;
   const V8i lane = {0, 1, 2, 3, 4, 5, 6, 7};
+  const V8 tops = V8{} + top;
   V8 sum = {};
   for (int j = 0; j < a.count; j += 8) {
     const V8i inside = lane < a.count - j;
-    V8 e = ExpNonPositive(Load8(a.w + j) - top);
-    V8i bits;
-    __builtin_memcpy(&bits, &e, sizeof e);
-    bits &= inside;
-    __builtin_memcpy(&e, &bits, sizeof e);
+    const V8 v = inside ? Load8(a.w + j) : tops;
+    const V8 e = inside ? ExpNonPositive(v - top) : V8{};
     Store8(a.w + j, e);
     sum += e;
   }
