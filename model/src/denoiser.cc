@@ -82,14 +82,19 @@ void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
 }
 
 void Denoiser::SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols) {
+  HeadWeights(block, ctx, head, r0, cols);
+  HeadValues(block, ctx, head, r0, cols);
+}
+
+// scores_ columns 0 .. cols-1 = softmax over [self; tokens] of rows r0 .. r0+cols-1, one head.
+void Denoiser::HeadWeights(int block, const SceneContext& ctx, int head, int r0, int cols) {
   const int c = p_.config.channels, g = c / p_.config.heads, o = head * g, n = ctx.num_neighbours;
   const float scale = 1.0f / std::sqrt(2.0f * g);
-  const int ld = static_cast<int>(qkz_.rows()), lds = static_cast<int>(scores_.rows());
-  const float* kt = ctx.mem_kt[block].data();  // n x 2c, token-major: channel i's tokens at [i * n]
-  const float* z = ctx.mem_z[block].data();    // c x 2n: token j's x at column 2j, y at 2j + 1
+  const int ld = static_cast<int>(qkz_.rows());
   const float* q = qkz_.data() + static_cast<long>(2 * r0) * ld;  // row r0's x column, then its y
   if (n > 0) {
-    // Token scores: (n x g keys) * (g x cols queries), x half and y half, summed and scaled.
+    // (n x g keys) * (g x cols queries), x half and y half; kt: channel i's n tokens at [i * n].
+    const float* kt = ctx.mem_kt[block].data();
     const int ldt = static_cast<int>(token_x_.rows());
     Gemm(kt + static_cast<long>(o) * n, n, q + o, 2 * ld, token_x_.data(), ldt, n, g, cols);
     Gemm(kt + static_cast<long>(c + o) * n, n, q + ld + o, 2 * ld, token_y_.data(), ldt, n, g, cols);
@@ -101,15 +106,23 @@ void Denoiser::SceneHead(int block, const SceneContext& ctx, int head, int r0, i
     for (int t = 0; t < n; ++t) s[1 + t] = (token_x_(t, j) + token_y_(t, j)) * scale;
     HeadSoftmax({s, n + 1});
   }
+}
+
+// att_'s head slice for rows r0 .. r0+cols-1: the tokens' values weighted by scores_, plus the
+// row's own value weighted by its self weight.
+void Denoiser::HeadValues(int block, const SceneContext& ctx, int head, int r0, int cols) {
+  const int c = p_.config.channels, g = c / p_.config.heads, o = head * g, n = ctx.num_neighbours;
+  const int ld = static_cast<int>(qkz_.rows());
   if (n > 0) {
-    // The tokens' values weighted: (g x n values) * (n x cols weights), x and y components.
-    const int ldv = static_cast<int>(value_x_.rows());
+    // (g x n values) * (n x cols weights), x and y; z: token j's x in column 2j, y in 2j + 1.
+    const float* z = ctx.mem_z[block].data();
+    const int lds = static_cast<int>(scores_.rows()), ldv = static_cast<int>(value_x_.rows());
     Gemm(z + o, 2 * c, scores_.data() + 1, lds, value_x_.data(), ldv, g, n, cols);
     Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, value_y_.data(), ldv, g, n, cols);
   }
   for (int j = 0; j < cols; ++j) {
     const float w0 = scores_(0, j);
-    const float* zx = q + static_cast<long>(2 * j) * ld + 2 * c + o;  // the row's own value
+    const float* zx = qkz_.data() + static_cast<long>(2 * (r0 + j)) * ld + 2 * c + o;  // the row's own value
     const float* zy = zx + ld;
     float* ox = att_.data() + static_cast<long>(2 * (r0 + j)) * att_.rows() + o;
     float* oy = ox + att_.rows();

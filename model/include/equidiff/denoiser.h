@@ -44,8 +44,11 @@ class Denoiser {
  private:
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
   void Attention(int block, const DenoiseRow* rows, int count);
-  // One head of Attention for rows [r0, r0 + cols), which share one scene's memory tokens.
+  // One head of Attention for rows [r0, r0 + cols), which share one scene's memory tokens: its
+  // softmax weights (into scores_), then the weighted values (into att_).
   void SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols);
+  void HeadWeights(int block, const SceneContext& ctx, int head, int r0, int cols);
+  void HeadValues(int block, const SceneContext& ctx, int head, int r0, int cols);
   void VnRelu(int cols);
   // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
   void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);
