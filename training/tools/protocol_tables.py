@@ -33,7 +33,11 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                         "validation-selected: never saw any test minute of either file"),
               ("scratch_c128_continue2", "scratch_c128_continue trained 3,000 steps further (15,000 in all; "
                                          "training/configs/protocol/scratch_c128_continue2.json, AdamW restarted), "
-                                         "validation-selected: never saw any test minute of either file"))
+                                         "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_continue3", "scratch_c128_continue2 trained 4,000 steps further at half the learning rate "
+                                         "(19,000 in all; training/configs/protocol/scratch_c128_continue3.json, stopped "
+                                         "at step 4,000 of 6,000, AdamW restarted), validation-selected: never saw any "
+                                         "test minute of either file"))
 
 
 def lever_rows(results, sampler):
