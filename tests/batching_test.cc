@@ -69,6 +69,34 @@ TEST(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
   EXPECT_FALSE(BitEqual(Flatten((*mixed)[0]), Flatten((*mixed)[2])));
 }
 
+// The denoiser takes a step's rows 32 at a time (Denoiser::kChunkRows): with 5 scenes of 13 rows,
+// passes end inside scenes, so a scene's rows are split between two passes, and on two threads
+// between two parts as well.
+TEST(BatchingTest, ScenesSplitBetweenPassesGiveTheSameBits) {
+  auto engine = testing::LoadFixtureEngine();
+  ASSERT_NE(engine, nullptr);
+  std::mt19937 gen(5);
+  std::vector<SampleJob> jobs;
+  for (int j = 0; j < 5; ++j) {
+    SampleJob job;
+    job.scene = testing::RandomScene(gen, 2 * j, {30.0 * j, 10.0 * j});
+    job.num_samples = 13;
+    job.seed = 77 + j;
+    job.sampler = SamplerSpec{SamplerKind::kDdim, 10};
+    jobs.push_back(job);
+  }
+  auto one_thread = engine->Run(jobs, 128);
+  auto two_threads = engine->Run(jobs, 128, 2);
+  ASSERT_TRUE(one_thread.ok()) << one_thread.status();
+  ASSERT_TRUE(two_threads.ok()) << two_threads.status();
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    auto alone = engine->Run({jobs[j]}, 1);
+    ASSERT_TRUE(alone.ok());
+    EXPECT_TRUE(BitEqual(Flatten((*alone)[0]), Flatten((*one_thread)[j]))) << "job " << j << " (one thread)";
+    EXPECT_TRUE(BitEqual(Flatten((*alone)[0]), Flatten((*two_threads)[j]))) << "job " << j << " (two threads)";
+  }
+}
+
 TEST(BatchingTest, DiffusionStepDoesNotAllocate) {
   auto engine = testing::LoadFixtureEngine();
   ASSERT_NE(engine, nullptr);

@@ -17,6 +17,20 @@ void Product(const Matrix& w, const Matrix& in, Matrix& out, int cols) {
        static_cast<int>(out.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()), cols);
 }
 
+// ox += w * zx and oy += w * zy over g channels.
+void AddScaled(float w, const float* __restrict zx, const float* __restrict zy, float* __restrict ox,
+               float* __restrict oy, int g) {
+  for (int i = 0; i < g; ++i) ox[i] += w * zx[i];
+  for (int i = 0; i < g; ++i) oy[i] += w * zy[i];
+}
+
+// ox = w * zx and oy = w * zy: a scene without neighbours, where the self term is the whole sum.
+void SetScaled(float w, const float* __restrict zx, const float* __restrict zy, float* __restrict ox,
+               float* __restrict oy, int g) {
+  for (int i = 0; i < g; ++i) ox[i] = w * zx[i];
+  for (int i = 0; i < g; ++i) oy[i] = w * zy[i];
+}
+
 PackedBf16 PackMatrix(const Matrix& w) {
   return PackedBf16(w.data(), static_cast<int>(w.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()));
 }
@@ -33,11 +47,11 @@ std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const Model
 }
 
 Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights* bf16)
-    : p_(p), bf16_(bf16), max_rows_(max_rows) {
+    : p_(p), bf16_(bf16), max_rows_(max_rows), chunk_rows_(std::min(max_rows, kChunkRows)) {
   const ModelConfig& cfg = p.config;
   const int c = cfg.channels;
   if (bf16_) bf16_scratch_.resize(std::max(GemmBf16ScratchSize(cfg.input_rows()), GemmBf16ScratchSize(c)));
-  const int w = 2 * max_rows;
+  const int w = 2 * chunk_rows_;
   xin_.resize(cfg.input_rows(), w);
   x_.resize(c, w);
   xt_.resize(c, w);
@@ -47,12 +61,10 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   q1u_.resize(2 * c, w);
   relu_.resize(c, w);
   e_.resize(cfg.future_len, w);
-  const int g = c / cfg.heads, tokens = std::max(1, cfg.max_neighbours);
-  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8, max_rows);  // HeadSoftmax works on whole lanes of 8
-  token_x_.resize(tokens, max_rows);
-  token_y_.resize(tokens, max_rows);
-  value_x_.resize(g, max_rows);
-  value_y_.resize(g, max_rows);
+  const int tokens = std::max(1, cfg.max_neighbours);
+  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8, chunk_rows_);  // HeadSoftmax works on whole lanes of 8
+  token_x_.resize(tokens, chunk_rows_);
+  token_y_.resize(tokens, chunk_rows_);
   gate_.resize(c);
 }
 
@@ -108,28 +120,26 @@ void Denoiser::HeadWeights(int block, const SceneContext& ctx, int head, int r0,
   }
 }
 
-// att_'s head slice for rows r0 .. r0+cols-1: the tokens' values weighted by scores_, plus the
-// row's own value weighted by its self weight.
+// att_'s head slice for rows r0 .. r0+cols-1: the tokens' values weighted by scores_, written by
+// the products straight into att_ (row j's x column 2(r0 + j), its y the next), plus the row's
+// own value weighted by its self weight.
 void Denoiser::HeadValues(int block, const SceneContext& ctx, int head, int r0, int cols) {
   const int c = p_.config.channels, g = c / p_.config.heads, o = head * g, n = ctx.num_neighbours;
-  const int ld = static_cast<int>(qkz_.rows());
+  const int ld = static_cast<int>(qkz_.rows()), lda = static_cast<int>(att_.rows());
+  float* out = att_.data() + static_cast<long>(2 * r0) * lda + o;
   if (n > 0) {
     // (g x n values) * (n x cols weights), x and y; z: token j's x in column 2j, y in 2j + 1.
     const float* z = ctx.mem_z[block].data();
-    const int lds = static_cast<int>(scores_.rows()), ldv = static_cast<int>(value_x_.rows());
-    Gemm(z + o, 2 * c, scores_.data() + 1, lds, value_x_.data(), ldv, g, n, cols);
-    Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, value_y_.data(), ldv, g, n, cols);
+    const int lds = static_cast<int>(scores_.rows());
+    Gemm(z + o, 2 * c, scores_.data() + 1, lds, out, 2 * lda, g, n, cols);
+    Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, out + lda, 2 * lda, g, n, cols);
   }
   for (int j = 0; j < cols; ++j) {
     const float w0 = scores_(0, j);
     const float* zx = qkz_.data() + static_cast<long>(2 * (r0 + j)) * ld + 2 * c + o;  // the row's own value
-    const float* zy = zx + ld;
-    float* ox = att_.data() + static_cast<long>(2 * (r0 + j)) * att_.rows() + o;
-    float* oy = ox + att_.rows();
-    for (int i = 0; i < g; ++i) {
-      ox[i] = (n > 0 ? value_x_(i, j) : 0.0f) + w0 * zx[i];
-      oy[i] = (n > 0 ? value_y_(i, j) : 0.0f) + w0 * zy[i];
-    }
+    float* ox = out + static_cast<long>(2 * j) * lda;
+    if (n > 0) AddScaled(w0, zx, zx + ld, ox, ox + lda, g);
+    else SetScaled(w0, zx, zx + ld, ox, ox + lda, g);
   }
 }
 
@@ -142,6 +152,18 @@ void Denoiser::VnRelu(int cols) {
                &relu_(0, col + 1)});
 }
 
+// x_ += gate * tmp_ per row, the gate of branch `branch` (0 attention, 1 MLP) of block l being
+// the scene's half plus the step's. The rows of a scene at one step share it: made once per run.
+void Denoiser::AddGatedBranch(int l, int branch, const DenoiseRow* rows, int count) {
+  const int c = p_.config.channels;
+  const Matrix& steps = p_.blocks[l].gate.step_table;
+  for (int r = 0; r < count; ++r) {
+    if (r == 0 || rows[r].ctx != rows[r - 1].ctx || rows[r].k != rows[r - 1].k)
+      gate_ = rows[r].ctx->gates[l].segment(branch * c, c) + steps.col(rows[r].k).segment(branch * c, c);
+    x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
+  }
+}
+
 void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols) {
   if (wb == nullptr) return Product(w, in, out, cols);
   GemmBf16(*wb, in.data(), static_cast<int>(in.rows()), out.data(), static_cast<int>(out.rows()), cols,
@@ -149,8 +171,12 @@ void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matr
 }
 
 void Denoiser::Run(const DenoiseRow* rows, int count) {
+  for (int r0 = 0; r0 < count; r0 += chunk_rows_) RunChunk(rows + r0, std::min(chunk_rows_, count - r0));
+}
+
+void Denoiser::RunChunk(const DenoiseRow* rows, int count) {
   const ModelConfig& cfg = p_.config;
-  const int c = cfg.channels, tf = cfg.future_len, th = cfg.history_offsets();
+  const int tf = cfg.future_len, th = cfg.history_offsets();
   const int w = 2 * count;
 
   // 1-2. X_in = [Y; O_0] scaled row-wise by the context fusion W_fi u + b_fi.
@@ -176,18 +202,12 @@ void Denoiser::Run(const DenoiseRow* rows, int count) {
     Mix(blk.w_qkz, bb ? &bb->w_qkz : nullptr, xt_, qkz_, w);
     Attention(l, rows, count);
     Mix(blk.w_o, bb ? &bb->w_o : nullptr, att_, tmp_, w);
-    for (int r = 0; r < count; ++r) {
-      gate_ = rows[r].ctx->gates[l].head(c) + blk.gate.step_table.col(rows[r].k).head(c);
-      x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
-    }
+    AddGatedBranch(l, 0, rows, count);
     VnLayerNorm(blk.ln2_gamma, blk.ln2_beta, w);
     Mix(blk.w_1u, bb ? &bb->w_1u : nullptr, xt_, q1u_, w);
     VnRelu(w);
     Mix(blk.w_2, bb ? &bb->w_2 : nullptr, relu_, tmp_, w);
-    for (int r = 0; r < count; ++r) {
-      gate_ = rows[r].ctx->gates[l].tail(c) + blk.gate.step_table.col(rows[r].k).tail(c);
-      x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
-    }
+    AddGatedBranch(l, 1, rows, count);
   }
   // 5. Output and context fusion out.
   Mix(p_.out, bf16_ ? &bf16_->out : nullptr, x_, e_, w);

@@ -19,6 +19,7 @@ DiffusionBatch::DiffusionBatch(const ModelParams& p, int max_rows, int threads, 
   active_.reserve(max_rows);
   finished_.reserve(max_rows);
   rows_.resize(max_rows);
+  row_slots_.resize(max_rows);
   for (int i = max_rows - 1; i >= 0; --i) free_.push_back(i);
 }
 
@@ -62,34 +63,42 @@ void DiffusionBatch::Step() {
   for (int slot : active_) {
     const Slot& s = slots_[slot];
     if (s.iteration >= s.spec.schedule->iterations()) continue;  // finished, awaiting removal
-    rows_[n++] = {s.spec.ctx, s.spec.schedule->timesteps[s.iteration], x_.col(slot).data(),
-                  eps_.col(slot).data()};
+    rows_[n] = {s.spec.ctx, s.spec.schedule->timesteps[s.iteration], x_.col(slot).data(), eps_.col(slot).data()};
+    row_slots_[n++] = slot;
   }
   if (n == 0) return;
   step_rows_ = n;
   // Enough rows per thread to pay for the hand-off; otherwise one thread does it all.
   const int parts = std::min<int>(denoisers_.size(), std::max(1, n / 8));
   pool_.Run(parts, &DiffusionBatch::RunPart, this);
-  for (int slot : active_) {
-    Slot& s = slots_[slot];
-    const Schedule& sch = *s.spec.schedule;
-    const int it = s.iteration;
-    if (it >= sch.iterations()) continue;
-    auto x = x_.col(slot);
-    x = sch.a[it] * x + sch.b[it] * eps_.col(slot);
-    if (sch.sigma[it] > 0) {
-      DrawNoise(s, it + 1, z_.col(slot).data());
-      x += sch.sigma[it] * z_.col(slot);
-    }
-    if (++s.iteration == sch.iterations()) finished_.push_back(slot);
+  for (int i = 0; i < n; ++i) {
+    const int slot = row_slots_[i];
+    if (slots_[slot].iteration == slots_[slot].spec.schedule->iterations()) finished_.push_back(slot);
   }
 }
 
+// x <- a x + b eps (+ sigma z, the next iteration's noise) for one row that was just denoised.
+void DiffusionBatch::Advance(int slot) {
+  Slot& s = slots_[slot];
+  const Schedule& sch = *s.spec.schedule;
+  const int it = s.iteration;
+  auto x = x_.col(slot);
+  x = sch.a[it] * x + sch.b[it] * eps_.col(slot);
+  if (sch.sigma[it] > 0) {
+    DrawNoise(s, it + 1, z_.col(slot).data());
+    x += sch.sigma[it] * z_.col(slot);
+  }
+  ++s.iteration;
+}
+
+// A part denoises its rows and advances them: the update and its noise draws (about a tenth
+// of a step's work) run on the part's own thread instead of after every part has finished.
 void DiffusionBatch::RunPart(void* self, int part) {
   auto* b = static_cast<DiffusionBatch*>(self);
   const int parts = std::min<int>(b->denoisers_.size(), std::max(1, b->step_rows_ / 8));
   const int begin = b->step_rows_ * part / parts, end = b->step_rows_ * (part + 1) / parts;
   b->denoisers_[part].Run(b->rows_.data() + begin, end - begin);
+  for (int i = begin; i < end; ++i) b->Advance(b->row_slots_[i]);
 }
 
 void DiffusionBatch::Positions(int slot, double* out) const {

@@ -42,6 +42,11 @@ class Denoiser {
   void Run(const DenoiseRow* rows, int count);
 
  private:
+  // Rows per pass through the network. A pass's activations (C x 2 x 10 floats per row, 160 KiB
+  // at 32 rows for C = 128) stay in L2 from one layer to the next; a pass over every row of a
+  // large batch (5 MiB at 1,280 rows) left each layer reading the previous one's output from L3.
+  static constexpr int kChunkRows = 32;
+  void RunChunk(const DenoiseRow* rows, int count);
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
   void Attention(int block, const DenoiseRow* rows, int count);
   // One head of Attention for rows [r0, r0 + cols), which share one scene's memory tokens: its
@@ -50,18 +55,20 @@ class Denoiser {
   void HeadWeights(int block, const SceneContext& ctx, int head, int r0, int cols);
   void HeadValues(int block, const SceneContext& ctx, int head, int r0, int cols);
   void VnRelu(int cols);
+  void AddGatedBranch(int block, int branch, const DenoiseRow* rows, int count);
   // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
   void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);
 
   const ModelParams& p_;
   const Bf16DenoiserWeights* bf16_;
   int max_rows_;
+  int chunk_rows_;  // min(max_rows, kChunkRows): the workspaces' width in rows
   std::vector<uint32_t> bf16_scratch_;  // one pass of activation columns as bf16 pairs
   Matrix xin_, x_, xt_, qkz_, att_, tmp_, q1u_, relu_, e_;
   // Per head, for the rows of one scene: scores_ column j holds row j's [self; tokens] scores and
   // then their softmax (rows rounded up to 8 for the softmax kernel); token_x_/token_y_ the
-  // tokens' scores from the x and y halves, value_x_/value_y_ the tokens' weighted values.
-  Matrix scores_, token_x_, token_y_, value_x_, value_y_;
+  // tokens' scores from the x and y halves.
+  Matrix scores_, token_x_, token_y_;
   Vector gate_;    // C: one row's branch gate
 };
 

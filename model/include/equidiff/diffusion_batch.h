@@ -66,6 +66,7 @@ class DiffusionBatch {
   };
   void DrawNoise(const Slot& s, int iteration, float* out);
 
+  void Advance(int slot);
   static void RunPart(void* self, int part);
 
   const ModelParams& p_;
@@ -76,6 +77,7 @@ class DiffusionBatch {
   std::vector<int> free_, active_, finished_;
   Matrix x_, eps_, z_;  // (2 T_f) x capacity
   std::vector<DenoiseRow> rows_;
+  std::vector<int> row_slots_;  // the slot of each of the step's rows_
 };
 
 }  // namespace equidiff
