@@ -28,6 +28,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from equidiff import distributed, sampler, schedule, weights   # noqa: E402
 from equidiff.augment import augment                            # noqa: E402
+from equidiff.blas_threads import set_blas_threads              # noqa: E402
 from equidiff.config import ModelConfig                         # noqa: E402
 from equidiff.dataset import residual_rms                       # noqa: E402
 from equidiff.model import EquiDiff                             # noqa: E402
@@ -187,7 +188,9 @@ def main():
     if rt.is_main:
         os.makedirs(args.out, exist_ok=True)
     distributed.barrier(rt)
-    torch.set_num_threads(conf.get("threads", os.cpu_count()))
+    threads = conf.get("threads", os.cpu_count())
+    torch.set_num_threads(threads)
+    set_blas_threads(threads)  # torch's count does not reach Debian's OpenBLAS (equidiff/blas_threads.py)
     torch.manual_seed(conf["seed"])
     gen = torch.Generator().manual_seed(conf["seed"])
     train = [open_training_set(p) for p in conf["train"]]
