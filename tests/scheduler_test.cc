@@ -1,12 +1,16 @@
 // The scheduler on its own (no gRPC), on a manual clock: deadlines in the queue and during
 // diffusion, and the idle thread's queue delay, are tested by moving time forward, not by
 // sleeping. Results still equal the offline engine's bit for bit.
+#include <filesystem>
+#include <fstream>
 #include <future>
+#include <sstream>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "batch_runner.h"
 #include "scheduler.h"
+#include "thread_priority.h"
 #include "support/test_scenes.h"
 
 namespace equidiff::server {
@@ -316,6 +320,46 @@ TEST_F(SchedulerTest, QueuedRequestIsEncodedWhileTheBatchStepsWithTheSameResults
     EXPECT_TRUE(same(with.first[0][s], without.first[0][s])) << "A, sample " << s;
     EXPECT_TRUE(same(with.second[0][s], without.second[0][s])) << "B, sample " << s;
   }
+}
+
+// Nice values of this process's threads (/proc/self/task/*/stat, field 19), one per thread.
+std::vector<int> ThreadNiceValues() {
+  std::vector<int> out;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+    std::ifstream f(task.path() / "stat");
+    std::string stat((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    const size_t paren = stat.rfind(')');  // the name may hold spaces; fields follow it
+    if (paren == std::string::npos) continue;
+    std::istringstream fields(stat.substr(paren + 2));
+    std::string field;
+    for (int i = 3; i <= 19 && fields >> field; ++i)
+      if (i == 19) out.push_back(std::stoi(field));
+  }
+  return out;
+}
+
+// The compute thread, the step helper it shares its batch with and the encoding thread run at
+// the lowered priority; the calling thread does not.
+TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsRunAtTheLoweredPriority) {
+  const int base = ThisThreadNice();
+  const auto count_at = [](int nice) {
+    const auto all = ThreadNiceValues();
+    return std::count(all.begin(), all.end(), nice);
+  };
+  const long before = count_at(base + 7);
+  SchedulerOptions o;
+  o.compute_threads = 1;
+  o.step_threads = 2;
+  o.compute_nice = 7;
+  auto scheduler = Make(o);
+  auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
+  auto done = Watch(*w);
+  ASSERT_TRUE(scheduler->Submit(w).ok());
+  ASSERT_TRUE(done.get().ok());  // the threads have started and run a request
+  EXPECT_EQ(count_at(base + 7) - before, 3) << "compute + step helper + encoding";
+  EXPECT_EQ(ThisThreadNice(), base);
+  EXPECT_FALSE(LowerThisThreadPriority(20).ok());
+  EXPECT_FALSE(LowerThisThreadPriority(-1).ok());
 }
 
 }  // namespace

@@ -33,6 +33,9 @@ ABSL_FLAG(int, step_threads, 0,
           "threads splitting each batch's diffusion steps (lower latency); 0: every usable CPU, up to 8 per batch");
 ABSL_FLAG(bool, prefetch_contexts, true,
           "encode queued requests on their own thread while the batches step (off: on the compute thread at start)");
+ABSL_FLAG(int, compute_nice, 0,
+          "added to the nice value of the compute, step and encoding threads (0-19), so that the gRPC threads "
+          "preempt them: refusals and health checks answered at once on a machine busy stepping");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
@@ -128,6 +131,11 @@ int main(int argc, char** argv) {
   o.scheduler.reject_late = absl::GetFlag(FLAGS_reject_late);
   o.scheduler.admission_margin = absl::GetFlag(FLAGS_admission_margin);
   o.scheduler.prefetch_contexts = absl::GetFlag(FLAGS_prefetch_contexts);
+  o.scheduler.compute_nice = absl::GetFlag(FLAGS_compute_nice);
+  if (o.scheduler.compute_nice < 0 || o.scheduler.compute_nice > 19) {
+    std::fprintf(stderr, "--compute_nice %d: expected 0 to 19\n", o.scheduler.compute_nice);
+    return 2;
+  }
   if (!SetThreads(&o.scheduler)) return 2;
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);

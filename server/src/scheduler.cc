@@ -5,6 +5,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
+#include "thread_priority.h"
 #include "work_encoding.h"
 
 namespace equidiff::server {
@@ -33,7 +34,13 @@ Scheduler::~Scheduler() {
   for (auto& t : threads_) t.join();
 }
 
+void Scheduler::LowerPriority(const char* thread) const {
+  if (auto s = LowerThisThreadPriority(options_.compute_nice); !s.ok())
+    spdlog::warn("{} thread keeps its priority: {}", thread, std::string(s.message()));
+}
+
 void Scheduler::PrefetchLoop() {
+  LowerPriority("encoding");
   // The requests that will start within the next two batch-fulls of every compute thread.
   const int window = 2 * options_.max_batch_rows * std::max(1, options_.compute_threads);
   while (true) {
@@ -153,6 +160,7 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
 }
 
 void Scheduler::Loop(int thread_index) {
+  LowerPriority("compute");  // before the runner starts its step threads, which inherit it
   BatchRunner runner(engine_, thread_index, options_.max_batch_rows, options_.step_threads, metrics_, clock_, &rate_,
                      &margin_, [this](Work& w, const absl::Status& s) { Finish(w, s); });
   while (true) {

@@ -42,6 +42,9 @@ struct SchedulerOptions {
   // Encode queued requests on a thread of their own while the batches step, instead of on the
   // compute thread when each starts (which stalls every row of its batch meanwhile).
   bool prefetch_contexts = true;
+  // Added to the nice value of the compute threads (and so of their step threads) and of the
+  // encoding thread: the gRPC threads then preempt them (thread_priority.h). 0: same priority.
+  int compute_nice = 0;
   const TimeSource* clock = nullptr;  // nullptr: the steady clock
 };
 
@@ -67,6 +70,7 @@ class Scheduler {
     bool stopping = false;
   };
   void Loop(int thread_index);
+  void LowerPriority(const char* thread) const;
   void PrefetchLoop();  // the prefetch thread: encodes queued requests, earliest first
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
