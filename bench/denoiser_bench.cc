@@ -78,6 +78,8 @@ __attribute__((target("avx2,fma"))) static __m256 Set256(float x) { return _mm25
 __attribute__((target("avx512f"))) static float Chains512(long iters) { return FmaChains<__m512, Fma512, Set512>(iters); }
 __attribute__((target("avx2,fma"))) static float Chains256(long iters) { return FmaChains<__m256, Fma256, Set256>(iters); }
 
+volatile float g_fma_sink;
+
 static double FmaPeak(int threads) {
   const KernelIsa isa = SelectedKernelIsa();
   if (isa == KernelIsa::kBaseline) return 0;
@@ -92,7 +94,7 @@ static double FmaPeak(int threads) {
       pool.emplace_back([&, t] { sink[t] = isa == KernelIsa::kAvx512 ? Chains512(iters) : Chains256(iters); });
     for (auto& th : pool) th.join();
     best = std::max(best, 2.0 * lanes * 12 * iters * threads / Seconds(t0));
-    if (sink[0] == 12345.0f) std::printf(" ");  // keeps the chains' results alive
+    for (float v : sink) g_fma_sink = v;  // a volatile store keeps the chains' results alive
   }
   return best;
 }

@@ -203,8 +203,9 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
 // operand. Rounding both operands of a k = 128 dot product with random-signed errors gives about
 // 2^-9 / sqrt(3) * sqrt(2) = 0.16 % of the terms' root sum of squares, and 18 products in
 // sequence (lift, 4 x 4 per block, out) add up through the residual stream. Measured on these
-// rows: 0.33 % relative RMS, 2.6 % of the output's RMS at the worst element (docs/precision.md).
-// The bounds, 1.5 % and 8 %, leave a factor of 3 to 4.5 for other weights and compilers; a wrong
+// rows (MakeRows' fixed seed 21): 0.35 % relative RMS, 5.4 % of the output's RMS at the worst
+// element with the weights shipped on 2026-12-21 (0.33 % and 2.6 % with the stage-4 weights;
+// docs/precision.md). The bounds, 1.5 % and 8 %, leave a factor of 4 and 1.5; a wrong
 // pair order, a lost k-pair or a mis-packed W is off by tens of per cent, far outside them.
 TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   REQUIRE_BF16();

@@ -37,7 +37,10 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
               ("scratch_c128_continue3", "scratch_c128_continue2 trained 4,000 steps further at half the learning rate "
                                          "(19,000 in all; training/configs/protocol/scratch_c128_continue3.json, stopped "
                                          "at step 4,000 of 6,000, AdamW restarted), validation-selected: never saw any "
-                                         "test minute of either file"))
+                                         "test minute of either file"),
+              ("scratch_c128_continue4", "scratch_c128_continue3 trained 6,000 steps further at the same learning rate "
+                                         "(25,000 in all; training/configs/protocol/scratch_c128_continue4.json, AdamW "
+                                         "restarted), validation-selected: never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
