@@ -3,6 +3,7 @@
 // no heap allocation (malloc is wrapped at link time and counted while stepping).
 #include <algorithm>
 #include <cstdlib>
+#include <memory>
 #include <random>
 #include <string>
 
@@ -18,6 +19,15 @@ std::vector<Point> Flatten(const JobResult& r) {
   std::vector<Point> out;
   for (const auto& s : r.samples) out.insert(out.end(), s.begin(), s.end());
   return out;
+}
+
+SampleJob Job(Scene scene, int samples, uint64_t seed, SamplerSpec sampler) {
+  SampleJob job;
+  job.scene = std::move(scene);
+  job.num_samples = samples;
+  job.seed = seed;
+  job.sampler = sampler;
+  return job;
 }
 
 bool BitEqual(const std::vector<Point>& a, const std::vector<Point>& b) {
@@ -40,19 +50,22 @@ TEST(KernelIsaTest, IsTheVersionTheEnvironmentAsksFor) {
   EXPECT_EQ(KernelIsaName(SelectedKernelIsa()), name);
 }
 
-TEST(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
-  auto engine = testing::LoadFixtureEngine();
-  ASSERT_NE(engine, nullptr);
+// Every test below runs on the fixture weights.
+class BatchingTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    engine = testing::LoadFixtureEngine();
+    ASSERT_NE(engine, nullptr);
+  }
+  std::unique_ptr<Engine> engine;
+};
+
+TEST_F(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
   std::mt19937 gen(3);
   std::vector<SampleJob> jobs;
-  for (int j = 0; j < 6; ++j) {
-    SampleJob job;
-    job.scene = testing::RandomScene(gen, j + (j > 3 ? 3 : 0), {100.0 * j, -20.0 * j});
-    job.num_samples = 3 + j;
-    job.seed = 1000 + j;
-    job.sampler = j % 2 ? SamplerSpec{SamplerKind::kDdim, 10 + 10 * j} : SamplerSpec{};
-    jobs.push_back(job);
-  }
+  for (int j = 0; j < 6; ++j)
+    jobs.push_back(Job(testing::RandomScene(gen, j + (j > 3 ? 3 : 0), {100.0 * j, -20.0 * j}), 3 + j, 1000 + j,
+                       j % 2 ? SamplerSpec{SamplerKind::kDdim, 10 + 10 * j} : SamplerSpec{}));
   // Small max_rows: rows of later jobs join while earlier ones are mid-diffusion.
   auto mixed = engine->Run(jobs, 7);
   auto wide = engine->Run(jobs, 64);
@@ -72,19 +85,11 @@ TEST(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
 // The denoiser takes a step's rows 32 at a time (Denoiser::kChunkRows): with 5 scenes of 13 rows,
 // passes end inside scenes, so a scene's rows are split between two passes, and on two threads
 // between two parts as well.
-TEST(BatchingTest, ScenesSplitBetweenPassesGiveTheSameBits) {
-  auto engine = testing::LoadFixtureEngine();
-  ASSERT_NE(engine, nullptr);
+TEST_F(BatchingTest, ScenesSplitBetweenPassesGiveTheSameBits) {
   std::mt19937 gen(5);
   std::vector<SampleJob> jobs;
-  for (int j = 0; j < 5; ++j) {
-    SampleJob job;
-    job.scene = testing::RandomScene(gen, 2 * j, {30.0 * j, 10.0 * j});
-    job.num_samples = 13;
-    job.seed = 77 + j;
-    job.sampler = SamplerSpec{SamplerKind::kDdim, 10};
-    jobs.push_back(job);
-  }
+  for (int j = 0; j < 5; ++j)
+    jobs.push_back(Job(testing::RandomScene(gen, 2 * j, {30.0 * j, 10.0 * j}), 13, 77 + j, {SamplerKind::kDdim, 10}));
   auto one_thread = engine->Run(jobs, 128);
   auto two_threads = engine->Run(jobs, 128, 2);
   ASSERT_TRUE(one_thread.ok()) << one_thread.status();
@@ -97,9 +102,7 @@ TEST(BatchingTest, ScenesSplitBetweenPassesGiveTheSameBits) {
   }
 }
 
-TEST(BatchingTest, DiffusionStepDoesNotAllocate) {
-  auto engine = testing::LoadFixtureEngine();
-  ASSERT_NE(engine, nullptr);
+TEST_F(BatchingTest, DiffusionStepDoesNotAllocate) {
   std::mt19937 gen(9);
   Scene scene = testing::RandomScene(gen, 6);
   auto ctx = engine->Encode(scene);
@@ -122,9 +125,7 @@ bool SameBits(const Matrix& a, const Matrix& b) {
          std::equal(a.data(), a.data() + a.size(), b.data());
 }
 
-TEST(BatchingTest, SharedAgentEncodingGivesEachTargetsOwnContextBitForBit) {
-  auto engine = testing::LoadFixtureEngine();
-  ASSERT_NE(engine, nullptr);
+TEST_F(BatchingTest, SharedAgentEncodingGivesEachTargetsOwnContextBitForBit) {
   std::mt19937 gen(11);
   // A dense road: 17 agents (one with a 1-point and some with short histories), every agent with
   // a full history a target; large world coordinates, where centring order would matter.
