@@ -5,6 +5,7 @@
 #include <fstream>
 #include <future>
 #include <sstream>
+#include <thread>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -355,7 +356,11 @@ TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsRunAtTheLoweredPriority) {
   auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
   auto done = Watch(*w);
   ASSERT_TRUE(scheduler->Submit(w).ok());
-  ASSERT_TRUE(done.get().ok());  // the threads have started and run a request
+  ASSERT_TRUE(done.get().ok());  // the compute thread and its helper have run a request
+  // The encoding thread lowers its priority when it starts, which may be after the request ran.
+  const auto give_up = std::chrono::steady_clock::now() + 5s;
+  while (count_at(base + 7) - before < 3 && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(1ms);
   EXPECT_EQ(count_at(base + 7) - before, 3) << "compute + step helper + encoding";
   EXPECT_EQ(ThisThreadNice(), base);
   EXPECT_FALSE(LowerThisThreadPriority(20).ok());

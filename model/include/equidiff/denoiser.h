@@ -1,7 +1,8 @@
 // The denoiser eps_theta(Y_k, k; scene) of docs/model.md#denoiser, batched over sample rows that may come
-// from different scenes and sit at different diffusion steps. Row r's C x 2 vector feature
-// occupies columns 2r and 2r+1 of each C x 2R workspace, so every channel-mixing map of all
-// rows is one GEMM. All workspaces are allocated in the constructor: Run never allocates.
+// from different scenes and sit at different diffusion steps. Run takes the rows in passes of
+// up to kChunkRows; within a pass, row r's C x 2 vector feature occupies columns 2r and 2r+1 of
+// each C x 2R workspace, so every channel-mixing map of the pass's rows is one GEMM. All
+// workspaces are allocated in the constructor: Run never allocates.
 #pragma once
 
 #include <memory>
