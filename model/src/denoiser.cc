@@ -24,13 +24,6 @@ void AddScaled(float w, const float* __restrict zx, const float* __restrict zy, 
   for (int i = 0; i < g; ++i) oy[i] += w * zy[i];
 }
 
-// ox = w * zx and oy = w * zy: a scene without neighbours, where the self term is the whole sum.
-void SetScaled(float w, const float* __restrict zx, const float* __restrict zy, float* __restrict ox,
-               float* __restrict oy, int g) {
-  for (int i = 0; i < g; ++i) ox[i] = w * zx[i];
-  for (int i = 0; i < g; ++i) oy[i] = w * zy[i];
-}
-
 PackedBf16 PackMatrix(const Matrix& w) {
   return PackedBf16(w.data(), static_cast<int>(w.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()));
 }
@@ -133,13 +126,14 @@ void Denoiser::HeadValues(int block, const SceneContext& ctx, int head, int r0, 
     const int lds = static_cast<int>(scores_.rows());
     Gemm(z + o, 2 * c, scores_.data() + 1, lds, out, 2 * lda, g, n, cols);
     Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, out + lda, 2 * lda, g, n, cols);
+  } else {
+    for (int j = 0; j < 2 * cols; ++j) std::fill_n(out + static_cast<long>(j) * lda, g, 0.0f);  // only the self term
   }
   for (int j = 0; j < cols; ++j) {
     const float w0 = scores_(0, j);
     const float* zx = qkz_.data() + static_cast<long>(2 * (r0 + j)) * ld + 2 * c + o;  // the row's own value
     float* ox = out + static_cast<long>(2 * j) * lda;
-    if (n > 0) AddScaled(w0, zx, zx + ld, ox, ox + lda, g);
-    else SetScaled(w0, zx, zx + ld, ox, ox + lda, g);
+    AddScaled(w0, zx, zx + ld, ox, ox + lda, g);
   }
 }
 

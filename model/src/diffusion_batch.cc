@@ -69,8 +69,8 @@ void DiffusionBatch::Step() {
   if (n == 0) return;
   step_rows_ = n;
   // Enough rows per thread to pay for the hand-off; otherwise one thread does it all.
-  const int parts = std::min<int>(denoisers_.size(), std::max(1, n / 8));
-  pool_.Run(parts, &DiffusionBatch::RunPart, this);
+  step_parts_ = std::min<int>(denoisers_.size(), std::max(1, n / 8));
+  pool_.Run(step_parts_, &DiffusionBatch::RunPart, this);
   for (int i = 0; i < n; ++i) {
     const int slot = row_slots_[i];
     if (slots_[slot].iteration == slots_[slot].spec.schedule->iterations()) finished_.push_back(slot);
@@ -91,11 +91,11 @@ void DiffusionBatch::Advance(int slot) {
   ++s.iteration;
 }
 
-// A part denoises its rows and advances them: the update and its noise draws (about a tenth
-// of a step's work) run on the part's own thread instead of after every part has finished.
+// A part denoises its rows and advances them: the update and its noise draws (5-7 % of a step's
+// time on one thread) run on the part's own thread instead of after every part has finished.
 void DiffusionBatch::RunPart(void* self, int part) {
   auto* b = static_cast<DiffusionBatch*>(self);
-  const int parts = std::min<int>(b->denoisers_.size(), std::max(1, b->step_rows_ / 8));
+  const int parts = b->step_parts_;
   const int begin = b->step_rows_ * part / parts, end = b->step_rows_ * (part + 1) / parts;
   b->denoisers_[part].Run(b->rows_.data() + begin, end - begin);
   for (int i = begin; i < end; ++i) b->Advance(b->row_slots_[i]);

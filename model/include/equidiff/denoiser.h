@@ -43,9 +43,10 @@ class Denoiser {
   void Run(const DenoiseRow* rows, int count);
 
  private:
-  // Rows per pass through the network. A pass's activations (C x 2 x 10 floats per row, 160 KiB
-  // at 32 rows for C = 128) stay in L2 from one layer to the next; a pass over every row of a
-  // large batch (5 MiB at 1,280 rows) left each layer reading the previous one's output from L3.
+  // Rows per pass through the network. A pass's activations (about 10.5 C floats per column, two
+  // columns per row: 340 KiB at 32 rows for C = 128) stay in L2 from one layer to the next; a
+  // pass over every row of a large batch (14 MiB at 1,280 rows) left each layer reading the
+  // previous one's output from L3.
   static constexpr int kChunkRows = 32;
   void RunChunk(const DenoiseRow* rows, int count);
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);

@@ -73,6 +73,7 @@ class DiffusionBatch {
   std::vector<Denoiser> denoisers_;  // one per thread, each with its own workspace
   WorkerPool pool_;
   int step_rows_ = 0;                // rows gathered for the current step
+  int step_parts_ = 1;               // threads the current step's rows are split across
   std::vector<Slot> slots_;
   std::vector<int> free_, active_, finished_;
   Matrix x_, eps_, z_;  // (2 T_f) x capacity
