@@ -147,9 +147,12 @@ int main(int argc, char** argv) {
   for (int threads : {1, cores}) {
     for (int neighbours : {8, 32}) {
       for (int rows : {1, 20, 320, 1280}) {
-        std::vector<SceneContext> ctx;
-        for (int s = 0; s < (rows + 19) / 20; ++s) ctx.push_back(*(*engine)->Encode(MakeScene(gen, neighbours)));
+        std::vector<Scene> scenes;
+        for (int s = 0; s < (rows + 19) / 20; ++s) scenes.push_back(MakeScene(gen, neighbours));
         for (const Engine* e : engines) {
+          // Each engine encodes the scenes itself: a bf16 engine's contexts carry bf16 tokens.
+          std::vector<SceneContext> ctx;
+          for (const Scene& s : scenes) ctx.push_back(*e->Encode(s));
           const double rate = StepRate(*e, ctx, ddpm, rows, threads);
           std::printf("{\"precision\": \"%s\", \"threads\": %d, \"neighbours\": %d, \"rows\": %d, "
                       "\"sample_steps_per_s\": %.1f, \"flops_per_sample_step\": %.0f, \"fraction_of_gemm_peak\": %.3f, "

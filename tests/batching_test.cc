@@ -82,14 +82,16 @@ TEST_F(BatchingTest, SamplesAreBitIdenticalAloneAndInAMixedBatch) {
   EXPECT_FALSE(BitEqual(Flatten((*mixed)[0]), Flatten((*mixed)[2])));
 }
 
-// The denoiser takes a step's rows 32 at a time (Denoiser::kChunkRows): with 5 scenes of 13 rows,
-// passes end inside scenes, so a scene's rows are split between two passes, and on two threads
-// between two parts as well.
+// The denoiser takes a step's rows in passes of whole scenes up to 32 rows (Denoiser::kChunkRows),
+// a larger scene filling passes of its own. Scenes of 13, 13, 45, 13 and 13 rows make passes of
+// two whole scenes (26 rows), of 32 rows of the large one, and of its last 13 with the next scene;
+// on two threads the rows are split between two parts as well.
 TEST_F(BatchingTest, ScenesSplitBetweenPassesGiveTheSameBits) {
   std::mt19937 gen(5);
   std::vector<SampleJob> jobs;
   for (int j = 0; j < 5; ++j)
-    jobs.push_back(Job(testing::RandomScene(gen, 2 * j, {30.0 * j, 10.0 * j}), 13, 77 + j, {SamplerKind::kDdim, 10}));
+    jobs.push_back(Job(testing::RandomScene(gen, 2 * j, {30.0 * j, 10.0 * j}), j == 2 ? 45 : 13, 77 + j,
+                       {SamplerKind::kDdim, 10}));
   auto one_thread = engine->Run(jobs, 128);
   auto two_threads = engine->Run(jobs, 128, 2);
   ASSERT_TRUE(one_thread.ok()) << one_thread.status();

@@ -83,9 +83,9 @@ TEST(KernelsTest, SelfScoreMatchesADoubleSum) {
 
 TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
   std::mt19937 gen(7);
-  for (int count : {1, 2, 7, 8, 9, 16, 17, 33})
+  for (int count : {1, 2, 7, 8, 9, 15, 16, 17, 31, 32, 33, 48, 49})
     for (float spread : {0.1f, 5.0f, 40.0f, 200.0f}) {  // 200: some weights underflow to 0
-      auto w = Random(gen, (count + 7) / 8 * 8, -spread, spread);
+      auto w = Random(gen, (count + 15) / 16 * 16, -spread, spread);
       const std::vector<float> scores(w.begin(), w.begin() + count);
       for (size_t j = count; j < w.size(); ++j) w[j] = std::nanf("");  // the buffer's tail may hold anything
       HeadSoftmax({w.data(), count});
@@ -104,7 +104,8 @@ TEST(KernelsTest, HeadSoftmaxMatchesADoubleSoftmax) {
 
 // A NaN score must not come out as a finite weight (the server refuses non-finite results).
 TEST(KernelsTest, HeadSoftmaxKeepsANaNScoreNaN) {
-  std::vector<float> w = {0.5f, std::nanf(""), -1.0f, 0, 0, 0, 0, 0};
+  std::vector<float> w(16, 0.0f);
+  w[0] = 0.5f, w[1] = std::nanf(""), w[2] = -1.0f;
   HeadSoftmax({w.data(), 3});
   EXPECT_TRUE(std::isnan(w[1]));
 }

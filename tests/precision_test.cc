@@ -213,7 +213,8 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   auto bf16 = LoadShipped(Precision::kBf16);
   ASSERT_TRUE(fp32 && bf16);
   ASSERT_EQ(bf16->precision(), Precision::kBf16);
-  Rows a = MakeRows(*fp32, 400, 21), b = a;
+  Rows a = MakeRows(*fp32, 400, 21), b = MakeRows(*bf16, 400, 21);  // the same rows; b's tokens in bf16
+  ASSERT_NE(b.ctx[1].tokens_bf16, nullptr);
   RunDenoiser(*fp32, a, 400);
   RunDenoiser(*bf16, b, 400);
   double diff2 = 0, ref2 = 0, worst = 0;
@@ -231,6 +232,42 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   EXPECT_GT(rel, 0.0);  // it really ran in bf16
   EXPECT_LT(rel, 0.015);
   EXPECT_LT(worst_rel, 0.08);
+}
+
+// A bf16 engine's contexts carry their memory tokens in bf16 and its attention products use them:
+// with the tokens taken away (fp32 attention products) every row whose scene has neighbours comes
+// out different, a row without neighbours (no tokens) the same; both stay close to fp32.
+TEST(PrecisionTest, Bf16EngineRunsTheAttentionProductsOnItsBf16Tokens) {
+  REQUIRE_BF16();
+  auto fp32 = LoadShipped(Precision::kFp32);
+  auto bf16 = LoadShipped(Precision::kBf16);
+  ASSERT_TRUE(fp32 && bf16);
+  const int count = 240;  // 12 scenes of 0 .. 11 neighbours
+  Rows ref = MakeRows(*fp32, count, 5), with = MakeRows(*bf16, count, 5), without = with;
+  for (size_t s = 0; s < with.ctx.size(); ++s) {
+    EXPECT_EQ(ref.ctx[s].tokens_bf16, nullptr) << "an fp32 engine packs nothing";
+    if (with.ctx[s].num_neighbours == 0) {
+      EXPECT_EQ(with.ctx[s].tokens_bf16, nullptr);
+      continue;
+    }
+    ASSERT_NE(with.ctx[s].tokens_bf16, nullptr) << "scene " << s;
+    EXPECT_EQ(with.ctx[s].tokens_bf16->keys.size(), with.ctx[s].mem_kt.size() * bf16->config().heads * 2);
+    without.ctx[s].tokens_bf16.reset();
+  }
+  RunDenoiser(*fp32, ref, count);
+  RunDenoiser(*bf16, with, count);
+  RunDenoiser(*bf16, without, count);
+  const int dims = 2 * bf16->config().future_len;
+  double worst = 0, ref2 = 0;
+  for (int i = 0; i < count; ++i) {
+    const bool has_tokens = with.ctx[i / 20].num_neighbours > 0;
+    EXPECT_EQ(SameBits(with.eps[i].data(), without.eps[i].data(), dims), !has_tokens) << "row " << i;
+    for (int t = 0; t < dims; ++t) {
+      worst = std::max<double>(worst, std::abs(with.eps[i][t] - ref.eps[i][t]));
+      ref2 += double(ref.eps[i][t]) * ref.eps[i][t];
+    }
+  }
+  EXPECT_LT(worst / std::sqrt(ref2 / (count * dims)), 0.08);
 }
 
 // ---- fallback and flags ----

@@ -1,5 +1,7 @@
 #include "attention_kernels.h"
 
+#include <immintrin.h>
+
 #include "cpu_dispatch.h"
 #include "v8.h"
 
@@ -31,32 +33,38 @@ __attribute__((always_inline)) inline void SelfScoreBody(const SelfScoreArgs& a)
   *a.out = (Lanes((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail) * a.scale;
 }
 
-// exp(x) for x <= 0 (softmax inputs minus their maximum), eight lanes: x = k ln 2 + r with
+// Sixteen floats (one zmm) for the AVX-512 version of the softmax: with 33 scores (32 tokens and
+// the self term) it runs 3 lane groups instead of 5 groups of 8.
+typedef float V16 __attribute__((vector_size(64), aligned(4)));
+typedef int V8i __attribute__((vector_size(32), aligned(4)));
+typedef int V16i __attribute__((vector_size(64), aligned(4)));
+
+// exp(x) for x <= 0 (softmax inputs minus their maximum), lane-wise: x = k ln 2 + r with
 // |r| <= ln 2 / 2, exp(r) by Cephes' degree-5 polynomial (about 1 ulp), times 2^k through the
 // exponent bits. Below -87 the result is 0 instead of a denormal; a NaN stays NaN. Inputs are
 // clamped before the float-to-int conversion, which is undefined for NaN and out-of-range values.
-typedef int V8i __attribute__((vector_size(32), aligned(4)));
-__attribute__((always_inline)) inline V8 ExpNonPositive(V8 x) {
-  const V8i in_range = x >= -87.0f;          // false for NaN too
-  const V8 lo = in_range ? x : V8{} - 87.0f;  // (vector ?: needs vectors on both sides)
-  V8 t = lo * 1.44269504088896341f + 0.5f;
-  V8i k = __builtin_convertvector(t, V8i);
-  V8 kf = __builtin_convertvector(k, V8);
-  const V8i above = kf > t;  // truncation rounded a negative t up: step down to the floor
+template <typename V, typename Vi>
+__attribute__((always_inline)) inline V ExpNonPositive(V x) {
+  const Vi in_range = x >= -87.0f;          // false for NaN too
+  const V lo = in_range ? x : V{} - 87.0f;  // (vector ?: needs vectors on both sides)
+  V t = lo * 1.44269504088896341f + 0.5f;
+  Vi k = __builtin_convertvector(t, Vi);
+  V kf = __builtin_convertvector(k, V);
+  const Vi above = kf > t;  // truncation rounded a negative t up: step down to the floor
   k += above;
-  kf += __builtin_convertvector(above, V8);
-  V8 r = lo - kf * 0.693359375f;
+  kf += __builtin_convertvector(above, V);
+  V r = lo - kf * 0.693359375f;
   r = r - kf * -2.12194440e-4f;
-  V8 y = r * 1.9875691500e-4f + 1.3981999507e-3f;
+  V y = r * 1.9875691500e-4f + 1.3981999507e-3f;
   y = y * r + 8.3334519073e-3f;
   y = y * r + 4.1665795894e-2f;
   y = y * r + 1.6666665459e-1f;
   y = y * r + 5.0000001201e-1f;
   y = y * (r * r) + r + 1.0f;
-  const V8i bits = (k + 127) << 23;  // k in [-126, 0]: a normal power of two
-  V8 two_k;
+  const Vi bits = (k + 127) << 23;  // k in [-126, 0]: a normal power of two
+  V two_k;
   __builtin_memcpy(&two_k, &bits, sizeof two_k);
-  const V8 out = in_range ? y * two_k : V8{};
+  const V out = in_range ? y * two_k : V{};
   return x != x ? x : out;
 }
 
@@ -72,7 +80,7 @@ __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs
   for (int j = 0; j < a.count; j += 8) {
     const V8i inside = lane < a.count - j;
     const V8 v = inside ? Load8(a.w + j) : tops;
-    const V8 e = inside ? ExpNonPositive(v - top) : V8{};
+    const V8 e = inside ? ExpNonPositive<V8, V8i>(v - top) : V8{};
     Store8(a.w + j, e);
     sum += e;
   }
@@ -80,9 +88,49 @@ __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs
   for (int j = 0; j < a.count; j += 8) Store8(a.w + j, Load8(a.w + j) * inv);
 }
 
+// The 16 lanes of v combined by op (max or add) in one fixed order: halves, then quarters, ...
+// Generic-vector shuffles: GCC 12's _mm512_reduce_*_ps and _mm512_max_ps warn in its own header.
+template <typename Op>
+__attribute__((target("avx512f"), always_inline)) inline float Reduce16(V16 v, Op op) {
+  v = op(v, __builtin_shuffle(v, V16i{8, 9, 10, 11, 12, 13, 14, 15, 0, 1, 2, 3, 4, 5, 6, 7}));
+  v = op(v, __builtin_shuffle(v, V16i{4, 5, 6, 7, 0, 1, 2, 3, 12, 13, 14, 15, 8, 9, 10, 11}));
+  v = op(v, __builtin_shuffle(v, V16i{2, 3, 0, 1, 6, 7, 4, 5, 10, 11, 8, 9, 14, 15, 12, 13}));
+  v = op(v, __builtin_shuffle(v, V16i{1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14}));
+  return v[0];
+}
+
+// The AVX-512 version in groups of 16 lanes (with 33 scores, 3 groups instead of 5 of 8), the
+// tail masked. The maximum skips NaN scores after the first, as the scalar loop above does (a
+// NaN score still comes out NaN through exp); the lanes' sums are added in one fixed order.
+__attribute__((target("avx512f"))) void HeadSoftmaxAvx512(const HeadSoftmaxArgs& a) {
+  auto inside = [&](int j) { return static_cast<__mmask16>(a.count - j >= 16 ? 0xFFFF : (1u << (a.count - j)) - 1); };
+  __m512 tops = _mm512_set1_ps(a.w[0]);
+  for (int j = 0; j < a.count; j += 16) {
+    const __m512 v = _mm512_maskz_loadu_ps(inside(j), a.w + j);
+    tops = _mm512_mask_mov_ps(tops, _mm512_mask_cmp_ps_mask(inside(j), v, tops, _CMP_GT_OQ), v);
+  }
+  const float top = Reduce16((V16)tops, [](V16 x, V16 y) { return x > y ? x : y; });
+  __m512 sum = _mm512_setzero_ps();
+  for (int j = 0; j < a.count; j += 16) {
+    const __m512 v = _mm512_maskz_loadu_ps(inside(j), a.w + j);
+    const __m512 e = _mm512_maskz_mov_ps(inside(j), (__m512)ExpNonPositive<V16, V16i>((V16)_mm512_sub_ps(v, _mm512_set1_ps(top))));
+    _mm512_storeu_ps(a.w + j, e);
+    sum = _mm512_add_ps(sum, e);
+  }
+  const __m512 inv = _mm512_set1_ps(1.0f / Reduce16((V16)sum, [](V16 x, V16 y) { return x + y; }));
+  for (int j = 0; j < a.count; j += 16) _mm512_storeu_ps(a.w + j, _mm512_mul_ps(_mm512_loadu_ps(a.w + j), inv));
+}
+
+__attribute__((target("avx2,fma"))) void HeadSoftmaxAvx2(const HeadSoftmaxArgs& a) { HeadSoftmaxBody(a); }
+void HeadSoftmaxBaseline(const HeadSoftmaxArgs& a) { HeadSoftmaxBody(a); }
+
 }  // namespace
 
 EQUIDIFF_DISPATCHED_KERNEL(SelfScore, SelfScoreArgs, SelfScoreBody)
-EQUIDIFF_DISPATCHED_KERNEL(HeadSoftmax, HeadSoftmaxArgs, HeadSoftmaxBody)
+void HeadSoftmax(const HeadSoftmaxArgs& a) {
+  static const auto kernel = PickForCpu<void (*)(const HeadSoftmaxArgs&)>(HeadSoftmaxAvx512, HeadSoftmaxAvx2,
+                                                                           HeadSoftmaxBaseline);
+  kernel(a);
+}
 
 }  // namespace equidiff

@@ -19,7 +19,7 @@ struct SelfScoreArgs {
 void SelfScore(const SelfScoreArgs& a);
 
 struct HeadSoftmaxArgs {
-  float* w;   // in: scores; out: their softmax. Holds count rounded up to a multiple of 8 floats.
+  float* w;   // in: scores; out: their softmax. Holds count rounded up to a multiple of 16 floats.
   int count;  // >= 1
 };
 

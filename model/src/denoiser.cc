@@ -39,11 +39,26 @@ std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const Model
   return w;
 }
 
+std::shared_ptr<const Bf16SceneTokens> PackSceneTokens(const ModelConfig& cfg, const SceneContext& ctx) {
+  const int n = ctx.num_neighbours, c = cfg.channels, g = c / cfg.heads;
+  if (n == 0) return nullptr;
+  auto t = std::make_shared<Bf16SceneTokens>();
+  for (size_t block = 0; block < ctx.mem_kt.size(); ++block)
+    for (int head = 0; head < cfg.heads; ++head)
+      for (int d = 0; d < 2; ++d) {
+        const int o = d * c + head * g;  // the head's channels of component d
+        t->keys.emplace_back(ctx.mem_kt[block].data() + static_cast<long>(o) * n, n, n, g);
+        t->values.emplace_back(ctx.mem_z[block].data() + o, 2 * c, g, n);
+      }
+  return t;
+}
+
 Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights* bf16)
     : p_(p), bf16_(bf16), max_rows_(max_rows), chunk_rows_(std::min(max_rows, kChunkRows)) {
   const ModelConfig& cfg = p.config;
   const int c = cfg.channels;
-  if (bf16_) bf16_scratch_.resize(std::max(GemmBf16ScratchSize(cfg.input_rows()), GemmBf16ScratchSize(c)));
+  if (bf16_)
+    bf16_scratch_.resize(GemmBf16ScratchSize(std::max({cfg.input_rows(), c, cfg.max_neighbours})));
   const int w = 2 * chunk_rows_;
   xin_.resize(cfg.input_rows(), w);
   x_.resize(c, w);
@@ -55,7 +70,7 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   relu_.resize(c, w);
   e_.resize(cfg.future_len, w);
   const int tokens = std::max(1, cfg.max_neighbours);
-  scores_.resize((1 + cfg.max_neighbours + 7) / 8 * 8, chunk_rows_);  // HeadSoftmax works on whole lanes of 8
+  scores_.resize((1 + cfg.max_neighbours + 15) / 16 * 16, chunk_rows_);  // HeadSoftmax works on whole lane groups
   token_x_.resize(tokens, chunk_rows_);
   token_y_.resize(tokens, chunk_rows_);
   gate_.resize(c);
@@ -86,6 +101,10 @@ void Denoiser::Attention(int block, const DenoiseRow* rows, int count) {
   }
 }
 
+const Bf16SceneTokens* Denoiser::Bf16Tokens(const SceneContext& ctx) const {
+  return bf16_ != nullptr ? ctx.tokens_bf16.get() : nullptr;
+}
+
 void Denoiser::SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols) {
   HeadWeights(block, ctx, head, r0, cols);
   HeadValues(block, ctx, head, r0, cols);
@@ -97,10 +116,14 @@ void Denoiser::HeadWeights(int block, const SceneContext& ctx, int head, int r0,
   const float scale = 1.0f / std::sqrt(2.0f * g);
   const int ld = static_cast<int>(qkz_.rows());
   const float* q = qkz_.data() + static_cast<long>(2 * r0) * ld;  // row r0's x column, then its y
-  if (n > 0) {
+  const int ldt = static_cast<int>(token_x_.rows());
+  if (const Bf16SceneTokens* tb = n > 0 ? Bf16Tokens(ctx) : nullptr) {
+    const int i = Bf16SceneTokens::TokenIndex(block, p_.config.heads, head, 0);
+    GemmBf16(tb->keys[i], q + o, 2 * ld, token_x_.data(), ldt, cols, bf16_scratch_.data());
+    GemmBf16(tb->keys[i + 1], q + ld + o, 2 * ld, token_y_.data(), ldt, cols, bf16_scratch_.data());
+  } else if (n > 0) {
     // (n x g keys) * (g x cols queries), x half and y half; kt: channel i's n tokens at [i * n].
     const float* kt = ctx.mem_kt[block].data();
-    const int ldt = static_cast<int>(token_x_.rows());
     Gemm(kt + static_cast<long>(o) * n, n, q + o, 2 * ld, token_x_.data(), ldt, n, g, cols);
     Gemm(kt + static_cast<long>(c + o) * n, n, q + ld + o, 2 * ld, token_y_.data(), ldt, n, g, cols);
   }
@@ -120,10 +143,14 @@ void Denoiser::HeadValues(int block, const SceneContext& ctx, int head, int r0, 
   const int c = p_.config.channels, g = c / p_.config.heads, o = head * g, n = ctx.num_neighbours;
   const int ld = static_cast<int>(qkz_.rows()), lda = static_cast<int>(att_.rows());
   float* out = att_.data() + static_cast<long>(2 * r0) * lda + o;
-  if (n > 0) {
+  const int lds = static_cast<int>(scores_.rows());
+  if (const Bf16SceneTokens* tb = n > 0 ? Bf16Tokens(ctx) : nullptr) {
+    const int i = Bf16SceneTokens::TokenIndex(block, p_.config.heads, head, 0);
+    GemmBf16(tb->values[i], scores_.data() + 1, lds, out, 2 * lda, cols, bf16_scratch_.data());
+    GemmBf16(tb->values[i + 1], scores_.data() + 1, lds, out + lda, 2 * lda, cols, bf16_scratch_.data());
+  } else if (n > 0) {
     // (g x n values) * (n x cols weights), x and y; z: token j's x in column 2j, y in 2j + 1.
     const float* z = ctx.mem_z[block].data();
-    const int lds = static_cast<int>(scores_.rows());
     Gemm(z + o, 2 * c, scores_.data() + 1, lds, out, 2 * lda, g, n, cols);
     Gemm(z + c + o, 2 * c, scores_.data() + 1, lds, out + lda, 2 * lda, g, n, cols);
   } else {
@@ -165,7 +192,25 @@ void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matr
 }
 
 void Denoiser::Run(const DenoiseRow* rows, int count) {
-  for (int r0 = 0; r0 < count; r0 += chunk_rows_) RunChunk(rows + r0, std::min(chunk_rows_, count - r0));
+  for (int r0 = 0; r0 < count;) {
+    const int r1 = PassEnd(rows, r0, count);
+    RunChunk(rows + r0, r1 - r0);
+    r0 = r1;
+  }
+}
+
+// End of the pass that starts at row r0: whole scenes while they fit in chunk_rows_, so a scene's
+// memory tokens are read by one pass instead of two; a scene larger than a pass fills passes.
+int Denoiser::PassEnd(const DenoiseRow* rows, int r0, int count) const {
+  const int limit = std::min(count, r0 + chunk_rows_);
+  int end = r0;
+  while (end < limit) {
+    int scene_end = end + 1;
+    while (scene_end < count && rows[scene_end].ctx == rows[end].ctx) ++scene_end;
+    if (scene_end > limit) return end > r0 ? end : limit;
+    end = scene_end;
+  }
+  return end;
 }
 
 void Denoiser::RunChunk(const DenoiseRow* rows, int count) {

@@ -41,7 +41,13 @@ absl::StatusOr<Schedule> Engine::MakeSchedule(const SamplerSpec& spec) const {
 
 absl::StatusOr<SceneContext> Engine::Encode(const Scene& scene) const {
   if (auto s = ValidateScene(scene, config()); !s.ok()) return s;
-  return EncodeScene(params_, scene);
+  SceneContext ctx = EncodeScene(params_, scene);
+  PackTokens(ctx);
+  return ctx;
+}
+
+void Engine::PackTokens(SceneContext& ctx) const {
+  if (bf16_) ctx.tokens_bf16 = PackSceneTokens(config(), ctx);
 }
 
 absl::StatusOr<std::vector<SceneContext>> Engine::EncodeTargets(const std::vector<std::vector<Point>>& agents,
@@ -80,6 +86,7 @@ absl::StatusOr<std::vector<SceneContext>> Engine::EncodeTargets(const std::vecto
     std::vector<const AgentEncoding*> nbrs;
     for (int a : targets[t].neighbours) nbrs.push_back(&encoded[slot[a]]);
     out.push_back(AssembleContext(params_, scenes[t], encoded[slot[targets[t].agent]], nbrs));
+    PackTokens(out.back());
   }
   return out;
 }

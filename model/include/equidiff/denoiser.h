@@ -22,8 +22,9 @@ struct DenoiseRow {
 };
 
 // The denoiser's channel-mixing maps rounded to bf16 and packed for gemm_bf16.h, made once per
-// engine (docs/precision.md). Only these products run in bf16: the norms, the attention over the
-// memory tokens, VNReLU, the gates and the context fusion stay fp32.
+// engine (docs/precision.md). With Bf16SceneTokens these and the attention's products over the
+// memory tokens are the products that run in bf16: the norms, the self term and softmax of the
+// attention, VNReLU, the gates and the context fusion stay fp32.
 struct Bf16DenoiserWeights {
   struct Block {
     PackedBf16 w_qkz, w_o, w_1u, w_2;
@@ -32,6 +33,16 @@ struct Bf16DenoiserWeights {
   std::vector<Block> blocks;
   static std::unique_ptr<const Bf16DenoiserWeights> Pack(const ModelParams& params);
 };
+
+// One scene's memory tokens packed for gemm_bf16.h, made once per scene by a bf16 engine. Entry
+// TokenIndex(block, head, d) holds one head's slice of block `block`, component d (0: x, 1: y):
+// keys n x g (the A operand of the scores), values g x n (the A operand of the weighted values).
+struct Bf16SceneTokens {
+  std::vector<PackedBf16> keys, values;
+  static int TokenIndex(int block, int heads, int head, int d) { return (block * heads + head) * 2 + d; }
+};
+// nullptr for a scene without neighbours (no tokens).
+std::shared_ptr<const Bf16SceneTokens> PackSceneTokens(const ModelConfig& config, const SceneContext& ctx);
 
 class Denoiser {
  public:
@@ -48,6 +59,7 @@ class Denoiser {
   // pass over every row of a large batch (14 MiB at 1,280 rows) left each layer reading the
   // previous one's output from L3.
   static constexpr int kChunkRows = 32;
+  int PassEnd(const DenoiseRow* rows, int r0, int count) const;
   void RunChunk(const DenoiseRow* rows, int count);
   void VnLayerNorm(const Vector& gamma, const Vector& beta, int cols);
   void Attention(int block, const DenoiseRow* rows, int count);
@@ -56,6 +68,8 @@ class Denoiser {
   void SceneHead(int block, const SceneContext& ctx, int head, int r0, int cols);
   void HeadWeights(int block, const SceneContext& ctx, int head, int r0, int cols);
   void HeadValues(int block, const SceneContext& ctx, int head, int r0, int cols);
+  // The scene's bf16 tokens where this denoiser runs bf16 and the engine packed them, else nullptr.
+  const Bf16SceneTokens* Bf16Tokens(const SceneContext& ctx) const;
   void VnRelu(int cols);
   void AddGatedBranch(int block, int branch, const DenoiseRow* rows, int count);
   // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
@@ -68,7 +82,7 @@ class Denoiser {
   std::vector<uint32_t> bf16_scratch_;  // one pass of activation columns as bf16 pairs
   Matrix xin_, x_, xt_, qkz_, att_, tmp_, q1u_, relu_, e_;
   // Per head, for the rows of one scene: scores_ column j holds row j's [self; tokens] scores and
-  // then their softmax (rows rounded up to 8 for the softmax kernel); token_x_/token_y_ the
+  // then their softmax (rows rounded up to 16 for the softmax kernel); token_x_/token_y_ the
   // tokens' scores from the x and y halves.
   Matrix scores_, token_x_, token_y_;
   Vector gate_;    // C: one row's branch gate

@@ -2,6 +2,7 @@
 // that does not depend on the sample or the diffusion step, computed once per scene.
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -9,6 +10,8 @@
 #include "equidiff/scene.h"
 
 namespace equidiff {
+
+struct Bf16SceneTokens;  // denoiser.h
 
 struct SceneContext {
   Point now;                 // target position now, world frame
@@ -24,6 +27,10 @@ struct SceneContext {
   // each head's slice of either is the A operand of a fixed-order GEMM over the scene's rows
   // (scores: tokens x channels; weighted values: channels x tokens; denoiser.cc).
   std::vector<Matrix> mem_kt, mem_z;
+  // The same keys and values rounded to bf16, set by an engine whose precision is bf16
+  // (PackSceneTokens in denoiser.h): its attention products over the tokens then run in bf16.
+  // nullptr (an fp32 engine's contexts): those products run in fp32.
+  std::shared_ptr<const Bf16SceneTokens> tokens_bf16;
 };
 
 // What the encoder computes from one vehicle's history alone: its motion offsets and its GRU

@@ -69,6 +69,7 @@ class Engine {
   const std::map<std::string, std::string>& metadata() const { return metadata_; }
 
   absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
+  // A scene's context for this engine's batches (a bf16 engine's carries its tokens in bf16).
   absl::StatusOr<SceneContext> Encode(const Scene& scene) const;
   // Encodes each agent's history once (one batched GRU run over every agent some target uses)
   // and then every target's scene from those encodings: the same contexts, bit for bit, as
@@ -83,6 +84,8 @@ class Engine {
                                              int threads = 1) const;
 
  private:
+  void PackTokens(SceneContext& ctx) const;  // a bf16 engine's tokens for its attention products
+
   ModelParams params_;
   std::unique_ptr<const Bf16DenoiserWeights> bf16_;  // packed once, shared by every batch
   std::map<std::string, std::string> metadata_;
