@@ -110,6 +110,23 @@ TEST(KernelsTest, HeadSoftmaxKeepsANaNScoreNaN) {
   EXPECT_TRUE(std::isnan(w[1]));
 }
 
+TEST(KernelsTest, GatedAddMatchesADoubleReferenceAndLeavesThePaddingAlone) {
+  std::mt19937 gen(4);
+  for (int c : {1, 5, 8, 13, 128})
+    for (int cols : {1, 2, 5}) {
+      const int ld = c + 3;  // rows past c belong to nobody: they must not change
+      auto gate = Random(gen, c), in = Random(gen, ld * cols), out = Random(gen, ld * cols);
+      const std::vector<float> before = out;
+      GatedAdd({gate.data(), in.data(), out.data(), c, ld, cols});
+      for (int j = 0; j < cols; ++j)
+        for (int i = 0; i < ld; ++i) {
+          const int e = j * ld + i;
+          const double want = i < c ? double(before[e]) + double(gate[i]) * in[e] : before[e];
+          EXPECT_NEAR(out[e], want, 1e-6) << "c " << c << " column " << j << " row " << i;
+        }
+    }
+}
+
 TEST(KernelsTest, VnLayerNormMatchesADoubleReference) {
   std::mt19937 gen(3);
   for (int c : {1, 5, 8, 12, 33, 128}) {

@@ -174,14 +174,18 @@ void Denoiser::VnRelu(int cols) {
 }
 
 // x_ += gate * tmp_ per row, the gate of branch `branch` (0 attention, 1 MLP) of block l being
-// the scene's half plus the step's. The rows of a scene at one step share it: made once per run.
+// the scene's half plus the step's. The rows of a scene at one step share it: made once per run
+// of such rows, and applied to the run's columns by one vector kernel (vn_kernels).
 void Denoiser::AddGatedBranch(int l, int branch, const DenoiseRow* rows, int count) {
-  const int c = p_.config.channels;
+  const int c = p_.config.channels, ld = static_cast<int>(x_.rows());
   const Matrix& steps = p_.blocks[l].gate.step_table;
-  for (int r = 0; r < count; ++r) {
-    if (r == 0 || rows[r].ctx != rows[r - 1].ctx || rows[r].k != rows[r - 1].k)
-      gate_ = rows[r].ctx->gates[l].segment(branch * c, c) + steps.col(rows[r].k).segment(branch * c, c);
-    x_.middleCols(2 * r, 2).noalias() += gate_.asDiagonal() * tmp_.middleCols(2 * r, 2);
+  for (int r0 = 0; r0 < count;) {
+    int r1 = r0 + 1;
+    while (r1 < count && rows[r1].ctx == rows[r0].ctx && rows[r1].k == rows[r0].k) ++r1;
+    gate_ = rows[r0].ctx->gates[l].segment(branch * c, c) + steps.col(rows[r0].k).segment(branch * c, c);
+    GatedAdd({gate_.data(), tmp_.data() + static_cast<long>(2 * r0) * ld, x_.data() + static_cast<long>(2 * r0) * ld, c,
+              ld, 2 * (r1 - r0)});
+    r0 = r1;
   }
 }
 

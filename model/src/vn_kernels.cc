@@ -73,9 +73,20 @@ __attribute__((always_inline)) inline void VnReluBody(const VnReluArgs& a) {
   }
 }
 
+__attribute__((always_inline)) inline void GatedAddBody(const GatedAddArgs& a) {
+  for (int j = 0; j < a.cols; ++j) {
+    const float* in = a.in + static_cast<long>(j) * a.ld;
+    float* out = a.out + static_cast<long>(j) * a.ld;
+    int i = 0;
+    for (; i + 8 <= a.c; i += 8) Store8(out + i, Load8(out + i) + Load8(a.gate + i) * Load8(in + i));
+    for (; i < a.c; ++i) out[i] += a.gate[i] * in[i];
+  }
+}
+
 }  // namespace
 
 EQUIDIFF_DISPATCHED_KERNEL(VnLayerNormRow, VnLayerNormArgs, VnLayerNormBody)
 EQUIDIFF_DISPATCHED_KERNEL(VnReluRow, VnReluArgs, VnReluBody)
+EQUIDIFF_DISPATCHED_KERNEL(GatedAdd, GatedAddArgs, GatedAddBody)
 
 }  // namespace equidiff

@@ -1,5 +1,5 @@
 // The vector-neuron element-wise layers of the denoiser (docs/model.md#denoiser) for one sample
-// row's C x 2 feature, built per instruction set (cpu_dispatch.h). Each output depends only on its
+// row's C x 2 feature, and the gated residual add, built per instruction set (cpu_dispatch.h). Each output depends only on its
 // own row, in a fixed order, so batching stays bit-identical.
 #pragma once
 
@@ -26,5 +26,15 @@ struct VnReluArgs {
 
 // o = q where <q, k> >= 0, else q - <q, k> / (|k|^2 + eps) k.
 void VnReluRow(const VnReluArgs& a);
+
+struct GatedAddArgs {
+  const float* gate;  // C: the branch's gate for these columns' scene and step
+  const float* in;    // the branch's output, column j at in + j * ld
+  float* out;         // the residual stream, column j at out + j * ld
+  int c, ld, cols;
+};
+
+// out(:, j) += gate * in(:, j) for j < cols, element-wise (one fused multiply-add where the CPU has it).
+void GatedAdd(const GatedAddArgs& a);
 
 }  // namespace equidiff
