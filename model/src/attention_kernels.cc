@@ -112,8 +112,8 @@ __attribute__((target("avx512f"))) void HeadSoftmaxAvx512(const HeadSoftmaxArgs&
   const float top = Reduce16((V16)tops, [](V16 x, V16 y) { return x > y ? x : y; });
   __m512 sum = _mm512_setzero_ps();
   for (int j = 0; j < a.count; j += 16) {
-    const __m512 v = _mm512_maskz_loadu_ps(inside(j), a.w + j);
-    const __m512 e = _mm512_maskz_mov_ps(inside(j), (__m512)ExpNonPositive<V16, V16i>((V16)_mm512_sub_ps(v, _mm512_set1_ps(top))));
+    const V16 v = (V16)_mm512_maskz_loadu_ps(inside(j), a.w + j);
+    const __m512 e = _mm512_maskz_mov_ps(inside(j), (__m512)ExpNonPositive<V16, V16i>(v - top));
     _mm512_storeu_ps(a.w + j, e);
     sum = _mm512_add_ps(sum, e);
   }

@@ -1,5 +1,6 @@
-// The vector-neuron element-wise layers of the denoiser (docs/model.md#denoiser) for one sample
-// row's C x 2 feature, and the gated residual add, built per instruction set (cpu_dispatch.h). Each output depends only on its
+// The vector-neuron element-wise layers of the denoiser (docs/model.md#denoiser) for one
+// sample row's C x 2 feature, and the gated residual add, built per instruction set
+// (cpu_dispatch.h). Each output depends only on its
 // own row, in a fixed order, so batching stays bit-identical.
 #pragma once
 
