@@ -203,9 +203,10 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
 // operand. Rounding both operands of a k = 128 dot product with random-signed errors gives about
 // 2^-9 / sqrt(3) * sqrt(2) = 0.16 % of the terms' root sum of squares, and 18 products in
 // sequence (lift, 4 x 4 per block, out) add up through the residual stream. Measured on these
-// rows (MakeRows' fixed seed 21): 0.35 % relative RMS, 5.4 % of the output's RMS at the worst
-// element with the weights shipped on 2026-12-21 (0.33 % and 2.6 % with the stage-4 weights;
-// docs/precision.md). The bounds, 1.5 % and 8 %, leave a factor of 4 and 1.5; a wrong
+// rows (MakeRows' fixed seed 21): 0.32 % relative RMS, 3.1 % of the output's RMS at the worst
+// element with the 31,000-step weights shipped on 2026-12-21 (0.36 % and 5.5 % with the
+// 25,000-step ones, 0.33 % and 2.6 % with stage 4; docs/precision.md). The bounds, 1.5 % and 8 %,
+// leave a factor of about 5 and 2.6 (1.5 for the 25,000-step weights' worst element); a wrong
 // pair order, a lost k-pair or a mis-packed W is off by tens of per cent, far outside them.
 TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   REQUIRE_BF16();

@@ -40,7 +40,14 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                          "test minute of either file"),
               ("scratch_c128_continue4", "scratch_c128_continue3 trained 6,000 steps further at the same learning rate "
                                          "(25,000 in all; training/configs/protocol/scratch_c128_continue4.json, AdamW "
-                                         "restarted), validation-selected: never saw any test minute of either file"))
+                                         "restarted), validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_continue5", "scratch_c128_continue4 trained 6,000 steps further at half its learning rate "
+                                         "(31,000 in all; training/configs/protocol/scratch_c128_continue5.json, AdamW "
+                                         "restarted), validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise", "scratch_c128_continue5 without history noise: the same start (25,000 steps), "
+                                       "rate, seed, data and 6,000 steps (training/configs/protocol/"
+                                       "scratch_c128_nonoise.json), validation-selected: never saw any test minute of "
+                                       "either file"))
 
 
 def lever_rows(results, sampler):
