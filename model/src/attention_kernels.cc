@@ -33,11 +33,9 @@ __attribute__((always_inline)) inline void SelfScoreBody(const SelfScoreArgs& a)
   *a.out = (Lanes((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail) * a.scale;
 }
 
-// Sixteen floats (one zmm) for the AVX-512 version of the softmax: with 33 scores (32 tokens and
-// the self term) it runs 3 lane groups instead of 5 groups of 8.
+// Sixteen floats (one zmm), for the AVX-512 softmax's reductions.
 typedef float V16 __attribute__((vector_size(64), aligned(4)));
 typedef int V8i __attribute__((vector_size(32), aligned(4)));
-typedef int V16i __attribute__((vector_size(64), aligned(4)));
 
 // exp(x) for x <= 0 (softmax inputs minus their maximum), lane-wise: x = k ln 2 + r with
 // |r| <= ln 2 / 2, exp(r) by Cephes' degree-5 polynomial (about 1 ulp), times 2^k through the
@@ -88,36 +86,68 @@ __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs
   for (int j = 0; j < a.count; j += 8) Store8(a.w + j, Load8(a.w + j) * inv);
 }
 
-// The 16 lanes of v combined by op (max or add) in one fixed order: halves, then quarters, ...
-// Generic-vector shuffles: GCC 12's _mm512_reduce_*_ps and _mm512_max_ps warn in its own header.
-template <typename Op>
-__attribute__((target("avx512f"), always_inline)) inline float Reduce16(V16 v, Op op) {
-  v = op(v, __builtin_shuffle(v, V16i{8, 9, 10, 11, 12, 13, 14, 15, 0, 1, 2, 3, 4, 5, 6, 7}));
-  v = op(v, __builtin_shuffle(v, V16i{4, 5, 6, 7, 0, 1, 2, 3, 12, 13, 14, 15, 8, 9, 10, 11}));
-  v = op(v, __builtin_shuffle(v, V16i{2, 3, 0, 1, 6, 7, 4, 5, 10, 11, 8, 9, 14, 15, 12, 13}));
-  v = op(v, __builtin_shuffle(v, V16i{1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14}));
+// The 16 lanes of v combined (their maximum, or their sum) in one fixed order: halves, then
+// quarters, ... Generic-vector shuffles, which GCC 12 and clang both take: GCC 12's
+// _mm512_reduce_*_ps and _mm512_max_ps warn inside its own header.
+template <bool kMax>
+__attribute__((target("avx512f"), always_inline)) inline float Reduce16(V16 v) {
+  auto combine = [](V16 a, V16 b) __attribute__((target("avx512f"))) {
+    if constexpr (kMax) return a > b ? a : b;
+    else return a + b;
+  };
+  v = combine(v, __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15, 0, 1, 2, 3, 4, 5, 6, 7));
+  v = combine(v, __builtin_shufflevector(v, v, 4, 5, 6, 7, 0, 1, 2, 3, 12, 13, 14, 15, 8, 9, 10, 11));
+  v = combine(v, __builtin_shufflevector(v, v, 2, 3, 0, 1, 6, 7, 4, 5, 10, 11, 8, 9, 14, 15, 12, 13));
+  v = combine(v, __builtin_shufflevector(v, v, 1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14));
   return v[0];
+}
+
+// ExpNonPositive on 16 lanes in AVX-512 intrinsics (clang will not pass a 512-bit vector to the
+// generic template, which has no target): the same range reduction and polynomial, k = floor(t)
+// by rounding down, fused multiply-adds. (The all-lanes masks: GCC 12's unmasked forms of three of
+// these intrinsics warn inside its own header.)
+__attribute__((target("avx512f"), always_inline)) inline __m512 Exp16(__m512 x) {
+  constexpr __mmask16 kAll = 0xFFFF;
+  const __mmask16 in_range = _mm512_cmp_ps_mask(x, _mm512_set1_ps(-87.0f), _CMP_GE_OQ);  // false for NaN
+  const __m512 lo = _mm512_mask_mov_ps(_mm512_set1_ps(-87.0f), in_range, x);
+  const __m512 t = _mm512_fmadd_ps(lo, _mm512_set1_ps(1.44269504088896341f), _mm512_set1_ps(0.5f));
+  const __m512 kf = _mm512_maskz_roundscale_ps(kAll, t, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(kf, _mm512_set1_ps(0.693359375f), lo);
+  r = _mm512_fnmadd_ps(kf, _mm512_set1_ps(-2.12194440e-4f), r);
+  __m512 y = _mm512_fmadd_ps(r, _mm512_set1_ps(1.9875691500e-4f), _mm512_set1_ps(1.3981999507e-3f));
+  y = _mm512_fmadd_ps(y, r, _mm512_set1_ps(8.3334519073e-3f));
+  y = _mm512_fmadd_ps(y, r, _mm512_set1_ps(4.1665795894e-2f));
+  y = _mm512_fmadd_ps(y, r, _mm512_set1_ps(1.6666665459e-1f));
+  y = _mm512_fmadd_ps(y, r, _mm512_set1_ps(5.0000001201e-1f));
+  y = _mm512_add_ps(_mm512_fmadd_ps(y, _mm512_mul_ps(r, r), r), _mm512_set1_ps(1.0f));
+  const __m512i k = _mm512_maskz_cvttps_epi32(kAll, kf);  // in [-126, 0]: a normal power of two
+  const __m512i exponent = _mm512_add_epi32(k, _mm512_set1_epi32(127));
+  const __m512 two_k = _mm512_castsi512_ps(_mm512_maskz_slli_epi32(kAll, exponent, 23));
+  const __m512 out = _mm512_maskz_mul_ps(in_range, y, two_k);
+  return _mm512_mask_mov_ps(out, _mm512_cmp_ps_mask(x, x, _CMP_UNORD_Q), x);  // a NaN stays NaN
 }
 
 // The AVX-512 version in groups of 16 lanes (with 33 scores, 3 groups instead of 5 of 8), the
 // tail masked. The maximum skips NaN scores after the first, as the scalar loop above does (a
 // NaN score still comes out NaN through exp); the lanes' sums are added in one fixed order.
 __attribute__((target("avx512f"))) void HeadSoftmaxAvx512(const HeadSoftmaxArgs& a) {
-  auto inside = [&](int j) { return static_cast<__mmask16>(a.count - j >= 16 ? 0xFFFF : (1u << (a.count - j)) - 1); };
+  auto inside = [&](int j) {
+    return static_cast<__mmask16>(a.count - j >= 16 ? 0xFFFF : (1u << (a.count - j)) - 1);
+  };
   __m512 tops = _mm512_set1_ps(a.w[0]);
   for (int j = 0; j < a.count; j += 16) {
     const __m512 v = _mm512_maskz_loadu_ps(inside(j), a.w + j);
     tops = _mm512_mask_mov_ps(tops, _mm512_mask_cmp_ps_mask(inside(j), v, tops, _CMP_GT_OQ), v);
   }
-  const float top = Reduce16((V16)tops, [](V16 x, V16 y) { return x > y ? x : y; });
+  const __m512 top = _mm512_set1_ps(Reduce16<true>((V16)tops));
   __m512 sum = _mm512_setzero_ps();
   for (int j = 0; j < a.count; j += 16) {
-    const V16 v = (V16)_mm512_maskz_loadu_ps(inside(j), a.w + j);
-    const __m512 e = _mm512_maskz_mov_ps(inside(j), (__m512)ExpNonPositive<V16, V16i>(v - top));
+    const __m512 v = _mm512_maskz_loadu_ps(inside(j), a.w + j);
+    const __m512 e = _mm512_maskz_mov_ps(inside(j), Exp16(_mm512_sub_ps(v, top)));
     _mm512_storeu_ps(a.w + j, e);
     sum = _mm512_add_ps(sum, e);
   }
-  const __m512 inv = _mm512_set1_ps(1.0f / Reduce16((V16)sum, [](V16 x, V16 y) { return x + y; }));
+  const __m512 inv = _mm512_set1_ps(1.0f / Reduce16<false>((V16)sum));
   for (int j = 0; j < a.count; j += 16) _mm512_storeu_ps(a.w + j, _mm512_mul_ps(_mm512_loadu_ps(a.w + j), inv));
 }
 
