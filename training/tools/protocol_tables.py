@@ -47,7 +47,12 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
               ("scratch_c128_nonoise", "scratch_c128_continue5 without history noise: the same start (25,000 steps), "
                                        "rate, seed, data and 6,000 steps (training/configs/protocol/"
                                        "scratch_c128_nonoise.json), validation-selected: never saw any test minute of "
-                                       "either file"))
+                                       "either file"),
+              ("scratch_c128_nonoise_continue", "scratch_c128_nonoise trained 6,000 steps further at the same rate, "
+                                                "without history noise (best at 5,500: 36,500 in all; "
+                                                "training/configs/protocol/scratch_c128_nonoise_continue.json, AdamW "
+                                                "restarted), validation-selected: never saw any test minute of either "
+                                                "file"))
 
 
 def lever_rows(results, sampler):
