@@ -37,32 +37,31 @@ __attribute__((always_inline)) inline void SelfScoreBody(const SelfScoreArgs& a)
 typedef float V16 __attribute__((vector_size(64), aligned(4)));
 typedef int V8i __attribute__((vector_size(32), aligned(4)));
 
-// exp(x) for x <= 0 (softmax inputs minus their maximum), lane-wise: x = k ln 2 + r with
+// exp(x) for x <= 0 (softmax inputs minus their maximum), eight lanes: x = k ln 2 + r with
 // |r| <= ln 2 / 2, exp(r) by Cephes' degree-5 polynomial (about 1 ulp), times 2^k through the
 // exponent bits. Below -87 the result is 0 instead of a denormal; a NaN stays NaN. Inputs are
 // clamped before the float-to-int conversion, which is undefined for NaN and out-of-range values.
-template <typename V, typename Vi>
-__attribute__((always_inline)) inline V ExpNonPositive(V x) {
-  const Vi in_range = x >= -87.0f;          // false for NaN too
-  const V lo = in_range ? x : V{} - 87.0f;  // (vector ?: needs vectors on both sides)
-  V t = lo * 1.44269504088896341f + 0.5f;
-  Vi k = __builtin_convertvector(t, Vi);
-  V kf = __builtin_convertvector(k, V);
-  const Vi above = kf > t;  // truncation rounded a negative t up: step down to the floor
+__attribute__((always_inline)) inline V8 ExpNonPositive(V8 x) {
+  const V8i in_range = x >= -87.0f;          // false for NaN too
+  const V8 lo = in_range ? x : V8{} - 87.0f;  // (vector ?: needs vectors on both sides)
+  V8 t = lo * 1.44269504088896341f + 0.5f;
+  V8i k = __builtin_convertvector(t, V8i);
+  V8 kf = __builtin_convertvector(k, V8);
+  const V8i above = kf > t;  // truncation rounded a negative t up: step down to the floor
   k += above;
-  kf += __builtin_convertvector(above, V);
-  V r = lo - kf * 0.693359375f;
+  kf += __builtin_convertvector(above, V8);
+  V8 r = lo - kf * 0.693359375f;
   r = r - kf * -2.12194440e-4f;
-  V y = r * 1.9875691500e-4f + 1.3981999507e-3f;
+  V8 y = r * 1.9875691500e-4f + 1.3981999507e-3f;
   y = y * r + 8.3334519073e-3f;
   y = y * r + 4.1665795894e-2f;
   y = y * r + 1.6666665459e-1f;
   y = y * r + 5.0000001201e-1f;
   y = y * (r * r) + r + 1.0f;
-  const Vi bits = (k + 127) << 23;  // k in [-126, 0]: a normal power of two
-  V two_k;
+  const V8i bits = (k + 127) << 23;  // k in [-126, 0]: a normal power of two
+  V8 two_k;
   __builtin_memcpy(&two_k, &bits, sizeof two_k);
-  const V out = in_range ? y * two_k : V{};
+  const V8 out = in_range ? y * two_k : V8{};
   return x != x ? x : out;
 }
 
@@ -78,7 +77,7 @@ __attribute__((always_inline)) inline void HeadSoftmaxBody(const HeadSoftmaxArgs
   for (int j = 0; j < a.count; j += 8) {
     const V8i inside = lane < a.count - j;
     const V8 v = inside ? Load8(a.w + j) : tops;
-    const V8 e = inside ? ExpNonPositive<V8, V8i>(v - top) : V8{};
+    const V8 e = inside ? ExpNonPositive(v - top) : V8{};
     Store8(a.w + j, e);
     sum += e;
   }
@@ -102,8 +101,8 @@ __attribute__((target("avx512f"), always_inline)) inline float Reduce16(V16 v) {
   return v[0];
 }
 
-// ExpNonPositive on 16 lanes in AVX-512 intrinsics (clang will not pass a 512-bit vector to the
-// generic template, which has no target): the same range reduction and polynomial, k = floor(t)
+// ExpNonPositive on 16 lanes in AVX-512 intrinsics (clang will not pass a 512-bit vector to a
+// helper without a target): the same range reduction and polynomial, k = floor(t)
 // by rounding down, fused multiply-adds. (The all-lanes masks: GCC 12's unmasked forms of three of
 // these intrinsics warn inside its own header.)
 __attribute__((target("avx512f"), always_inline)) inline __m512 Exp16(__m512 x) {
