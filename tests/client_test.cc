@@ -189,6 +189,27 @@ v1::PredictRequest SmallDdimRequest(int seed) {
   return r;
 }
 
+// Every run ends with its last calls' callbacks racing RunLoad's return; a callback that still
+// touched the run's state after RunLoad returned crashed the load client once in a soak run
+// (closed loop: a replacement sent after in_flight reached 0; the last notify after the unlock).
+// Many short runs with many calls in flight make that ending frequent: the old code crashed in
+// one of three runs of 150 here, so 400 catch it most of the time, not always.
+TEST_F(ClientServerTest, ShortRunsReturnOnlyAfterTheirLastCallback) {
+  LoadOptions o;
+  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
+  for (int i = 0; i < 4; ++i) o.requests.push_back(SmallDdimRequest(20 + i));
+  o.concurrency = 24;
+  o.duration_s = 0.02;
+  o.warmup_s = 0;
+  o.progress = false;
+  for (int run = 0; run < 400; ++run) {
+    const LoadReport r = RunLoad(o);
+    ASSERT_EQ(r.ok, r.completed) << "run " << run;
+    ASSERT_EQ(r.completed, r.sent) << "run " << run;
+    ASSERT_GT(r.ok, 0) << "run " << run;
+  }
+}
+
 // The channel every subcommand uses spreads calls over all listed servers (a pick-first channel
 // would send every call to the first).
 TEST_F(ClientServerTest, AddressListSpreadsCallsOverEveryServer) {

@@ -7,7 +7,9 @@
 #include <condition_variable>
 #include <cstdio>
 #include <mutex>
+#include <memory>
 #include <numeric>
+#include <set>
 #include <thread>
 
 #include "absl/strings/str_format.h"
@@ -120,48 +122,64 @@ LoadSettings SettingsOf(const LoadOptions& o) {
   return s;
 }
 
+namespace {
+
+// What one run's calls share. RunLoad returns only once `in_flight` is back to 0, and a callback
+// touches nothing of it after that last decrement, so no callback outlives the state it uses.
+struct LoadRun {
+  std::mutex mu;
+  std::condition_variable cv;
+  int64_t in_flight = 0;
+  std::set<std::shared_ptr<Call>> outstanding;  // to cancel what is left past the last deadline
+};
+
+// The measured call's outcome, under the run's lock.
+void Record(const Call& call, const grpc::Status& status, Clock::time_point now, Clock::time_point measure_from,
+            LoadReport& report) {
+  if (!call.measured) return;
+  ++report.completed;
+  ++report.by_status[absl::StrFormat("%d", static_cast<int>(status.error_code()))];
+  report.completions.push_back({std::chrono::duration<double>(now - measure_from).count(),
+                                static_cast<int>(status.error_code())});
+  const double ms = std::chrono::duration<double, std::milli>(now - call.start).count();
+  if (!status.ok()) {
+    report.error_latency_ms.push_back(ms);
+    report.failure_latency_ms[ClassifyFailure(status)].push_back(ms);
+    return;
+  }
+  ++report.ok;
+  report.latency_ms.push_back(ms);
+  report.samples += call.samples;
+  report.server_queue_ms += call.response.timings().queue_ms();
+  report.server_context_ms += call.response.timings().context_ms();
+  report.server_diffusion_ms += call.response.timings().diffusion_ms();
+}
+
+}  // namespace
+
 LoadReport RunLoad(const LoadOptions& o) {
   auto stub = v1::EquiDiff::NewStub(o.channel);
   LoadReport report;
   report.settings = SettingsOf(o);
-  std::mutex mu;
-  std::condition_variable cv;
-  int64_t in_flight = 0;
+  LoadRun run;
   std::atomic<size_t> next_request{0};
   const auto t0 = Clock::now();
   const auto measure_from = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.warmup_s));
   const auto end = measure_from + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.duration_s));
   std::function<void()> send;
-  auto done = [&](Call* call, grpc::Status status) {
+  auto done = [&](const std::shared_ptr<Call>& call, const grpc::Status& status) {
     const auto now = Clock::now();
-    {
-      std::lock_guard<std::mutex> l(mu);
-      --in_flight;
-      if (call->measured) {
-        ++report.completed;
-        ++report.by_status[absl::StrFormat("%d", static_cast<int>(status.error_code()))];
-        report.completions.push_back({std::chrono::duration<double>(now - measure_from).count(),
-                                      static_cast<int>(status.error_code())});
-        if (status.ok()) {
-          ++report.ok;
-          report.latency_ms.push_back(std::chrono::duration<double, std::milli>(now - call->start).count());
-          report.samples += call->samples;
-          report.server_queue_ms += call->response.timings().queue_ms();
-          report.server_context_ms += call->response.timings().context_ms();
-          report.server_diffusion_ms += call->response.timings().diffusion_ms();
-        } else {
-          const double ms = std::chrono::duration<double, std::milli>(now - call->start).count();
-          report.error_latency_ms.push_back(ms);
-          report.failure_latency_ms[ClassifyFailure(status)].push_back(ms);
-        }
-      }
-    }
-    delete call;
-    if (o.rate <= 0 && now < end) send();  // closed loop: replace the finished request
-    cv.notify_all();
+    // Closed loop: the replacement is in flight before this call stops counting, so in_flight
+    // cannot touch 0 (and let RunLoad return) while a replacement is still to be sent.
+    if (o.rate <= 0 && now < end) send();
+    std::lock_guard<std::mutex> l(run.mu);
+    Record(*call, status, now, measure_from, report);
+    run.outstanding.erase(call);
+    --run.in_flight;
+    run.cv.notify_all();  // under the lock: RunLoad cannot return (and destroy cv) before this
   };
   send = [&] {
-    auto* call = new Call();
+    auto call = std::make_shared<Call>();
     const auto& req = o.requests[next_request++ % o.requests.size()];
     call->start = Clock::now();
     call->measured = call->start >= measure_from && call->start < end;
@@ -169,8 +187,9 @@ LoadReport RunLoad(const LoadOptions& o) {
     call->ctx.set_deadline(std::chrono::system_clock::now() +
                            std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(o.deadline_s)));
     {
-      std::lock_guard<std::mutex> l(mu);
-      ++in_flight;
+      std::lock_guard<std::mutex> l(run.mu);
+      ++run.in_flight;
+      run.outstanding.insert(call);
       if (call->measured) ++report.sent;
     }
     stub->async()->Predict(&call->ctx, &req, &call->response, [call, &done](grpc::Status s) { done(call, s); });
@@ -187,19 +206,29 @@ LoadReport RunLoad(const LoadOptions& o) {
   } else {
     for (int i = 0; i < o.concurrency; ++i) send();
   }
-  // Progress while the run lasts, then wait for the stragglers.
+  // Progress while the run lasts, then wait for the stragglers; calls still out 5 s past their
+  // deadline are cancelled, and their callbacks (which gRPC then runs promptly) awaited.
+  const auto cancel_at = end + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.deadline_s + 5));
+  bool cancelled = false;
   auto last_print = Clock::now();
-  std::unique_lock<std::mutex> l(mu);
-  while (Clock::now() < end || in_flight > 0) {
-    cv.wait_for(l, std::chrono::milliseconds(200));
+  std::unique_lock<std::mutex> l(run.mu);
+  while (Clock::now() < end || run.in_flight > 0) {
+    run.cv.wait_for(l, std::chrono::milliseconds(200));
     if (o.progress && Clock::now() - last_print > std::chrono::seconds(1)) {
       last_print = Clock::now();
       const double el = std::chrono::duration<double>(last_print - t0).count();
       std::fprintf(stderr, "\r%.0f s: %lld done, %lld in flight%s   ", el, static_cast<long long>(report.completed),
-                   static_cast<long long>(in_flight), last_print < measure_from ? " (warm-up)" : "");
+                   static_cast<long long>(run.in_flight), last_print < measure_from ? " (warm-up)" : "");
     }
-    if (Clock::now() > end + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.deadline_s + 5))) break;
+    if (!cancelled && Clock::now() > cancel_at) {
+      cancelled = true;
+      const std::vector<std::shared_ptr<Call>> left(run.outstanding.begin(), run.outstanding.end());
+      l.unlock();  // a cancelled call's callback takes the lock
+      for (const auto& c : left) c->ctx.TryCancel();
+      l.lock();
+    }
   }
+  l.unlock();
   if (o.progress) std::fprintf(stderr, "\n");
   report.window_s = o.duration_s;
   if (report.ok) {
