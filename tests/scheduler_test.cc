@@ -1,6 +1,8 @@
 // The scheduler on its own (no gRPC), on a manual clock: deadlines in the queue and during
 // diffusion, and the idle thread's queue delay, are tested by moving time forward, not by
 // sleeping. Results still equal the offline engine's bit for bit.
+#include <sched.h>
+
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -323,8 +325,9 @@ TEST_F(SchedulerTest, QueuedRequestIsEncodedWhileTheBatchStepsWithTheSameResults
   }
 }
 
-// Nice values of this process's threads (/proc/self/task/*/stat, field 19), one per thread.
-std::vector<int> ThreadNiceValues() {
+// One field of every thread's /proc/self/task/*/stat (19: nice, 41: scheduling policy), one
+// value per thread.
+std::vector<int> ThreadStatField(int wanted) {
   std::vector<int> out;
   for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
     std::ifstream f(task.path() / "stat");
@@ -333,10 +336,15 @@ std::vector<int> ThreadNiceValues() {
     if (paren == std::string::npos) continue;
     std::istringstream fields(stat.substr(paren + 2));
     std::string field;
-    for (int i = 3; i <= 19 && fields >> field; ++i)
-      if (i == 19) out.push_back(std::stoi(field));
+    for (int i = 3; i <= wanted && fields >> field; ++i)
+      if (i == wanted) out.push_back(std::stoi(field));
   }
   return out;
+}
+std::vector<int> ThreadNiceValues() { return ThreadStatField(19); }
+int ThreadsUnderIdlePolicy() {
+  const auto all = ThreadStatField(41);
+  return static_cast<int>(std::count(all.begin(), all.end(), SCHED_IDLE));
 }
 
 // The compute thread, the step helper it shares its batch with and the encoding thread run at
@@ -365,6 +373,28 @@ TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsRunAtTheLoweredPriority) {
   EXPECT_EQ(ThisThreadNice(), base);
   EXPECT_FALSE(LowerThisThreadPriority(20).ok());
   EXPECT_FALSE(LowerThisThreadPriority(-1).ok());
+}
+
+// With the idle policy the same three threads run under SCHED_IDLE, and only they: the
+// calling thread (standing in for gRPC's) keeps the normal policy, so it preempts them.
+TEST_F(SchedulerTest, WithTheIdlePolicyComputeStepAndEncodingThreadsRunUnderSchedIdle) {
+  const int before = ThreadsUnderIdlePolicy();
+  SchedulerOptions o;
+  o.compute_threads = 1;
+  o.step_threads = 2;
+  o.compute_idle_policy = true;
+  auto scheduler = Make(o);
+  auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
+  auto done = Watch(*w);
+  ASSERT_TRUE(scheduler->Submit(w).ok());
+  ASSERT_TRUE(done.get().ok());  // idle threads still run when nothing else wants the core
+  const auto give_up = std::chrono::steady_clock::now() + 5s;
+  while (ThreadsUnderIdlePolicy() - before < 3 && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(1ms);
+  EXPECT_EQ(ThreadsUnderIdlePolicy() - before, 3) << "compute + step helper + encoding";
+  EXPECT_FALSE(ThisThreadHasIdlePolicy());
+  scheduler.reset();
+  EXPECT_EQ(ThreadsUnderIdlePolicy(), before) << "the threads are gone with the scheduler";
 }
 
 }  // namespace

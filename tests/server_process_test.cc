@@ -131,6 +131,12 @@ TEST(ServerProcessTest, MistypedLogLevelIsRefused) {
   EXPECT_THAT(p.Output(), HasSubstr("--log_level 'verbose': expected trace, debug, info, warn, error"));
 }
 
+TEST(ServerProcessTest, MistypedComputePolicyIsRefused) {
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address=", "--compute_policy=lowest"});
+  EXPECT_EQ(p.WaitExit(std::chrono::seconds(30)), 2) << p.Output();
+  EXPECT_THAT(p.Output(), HasSubstr("--compute_policy lowest: expected normal or idle"));
+}
+
 bool HealthServing(int port) {
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));

@@ -36,6 +36,10 @@ ABSL_FLAG(bool, prefetch_contexts, true,
 ABSL_FLAG(int, compute_nice, 0,
           "added to the nice value of the compute, step and encoding threads (0-19), so that the gRPC threads "
           "preempt them: refusals and health checks answered at once on a machine busy stepping");
+ABSL_FLAG(std::string, compute_policy, "normal",
+          "normal or idle: idle runs the compute, step and encoding threads under SCHED_IDLE, so that a gRPC thread "
+          "that wakes takes the core at once (refusals answered without waiting out a compute thread's time slice); "
+          "they then also yield to every other normal thread of their cgroup");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
@@ -136,6 +140,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "--compute_nice %d: expected 0 to 19\n", o.scheduler.compute_nice);
     return 2;
   }
+  const std::string policy = absl::GetFlag(FLAGS_compute_policy);
+  if (policy != "normal" && policy != "idle") {
+    std::fprintf(stderr, "--compute_policy %s: expected normal or idle\n", policy.c_str());
+    return 2;
+  }
+  o.scheduler.compute_idle_policy = policy == "idle";
   if (!SetThreads(&o.scheduler)) return 2;
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);

@@ -37,6 +37,9 @@ Scheduler::~Scheduler() {
 void Scheduler::LowerPriority(const char* thread) const {
   if (auto s = LowerThisThreadPriority(options_.compute_nice); !s.ok())
     spdlog::warn("{} thread keeps its priority: {}", thread, std::string(s.message()));
+  if (!options_.compute_idle_policy) return;
+  if (auto s = MoveThisThreadToIdlePolicy(); !s.ok())
+    spdlog::warn("{} thread keeps its scheduling policy: {}", thread, std::string(s.message()));
 }
 
 void Scheduler::PrefetchLoop() {

@@ -45,6 +45,9 @@ struct SchedulerOptions {
   // Added to the nice value of the compute threads (and so of their step threads) and of the
   // encoding thread: the gRPC threads then preempt them (thread_priority.h). 0: same priority.
   int compute_nice = 0;
+  // Run those same threads under SCHED_IDLE, so that a gRPC thread that wakes takes the core at
+  // once instead of after the running compute thread's slice (thread_priority.h).
+  bool compute_idle_policy = false;
   const TimeSource* clock = nullptr;  // nullptr: the steady clock
 };
 

@@ -1,5 +1,7 @@
 #include "thread_priority.h"
 
+#include <pthread.h>
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -34,6 +36,20 @@ absl::Status LowerThisThreadPriority(int increment) {
   if (setpriority(PRIO_PROCESS, ThisThreadId(), target) != 0)
     return absl::InternalError(absl::StrCat("setpriority(", target, "): ", std::strerror(errno)));
   return absl::OkStatus();
+}
+
+absl::Status MoveThisThreadToIdlePolicy() {
+  sched_param param{};
+  param.sched_priority = 0;  // the only priority SCHED_IDLE has
+  if (const int err = pthread_setschedparam(pthread_self(), SCHED_IDLE, &param); err != 0)
+    return absl::InternalError(absl::StrCat("pthread_setschedparam(SCHED_IDLE): ", std::strerror(err)));
+  return absl::OkStatus();
+}
+
+bool ThisThreadHasIdlePolicy() {
+  int policy = 0;
+  sched_param param{};
+  return pthread_getschedparam(pthread_self(), &policy, &param) == 0 && policy == SCHED_IDLE;
 }
 
 }  // namespace equidiff::server

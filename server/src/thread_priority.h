@@ -12,6 +12,17 @@ namespace equidiff::server {
 // Adds `increment` (0-19) to the calling thread's nice value. Raising nice needs no privilege.
 absl::Status LowerThisThreadPriority(int increment);
 
+// Moves the calling thread to SCHED_IDLE, which needs no privilege either. Nice alone lowers a
+// thread's share of the CPU but not how soon a waking thread may take the core from it: the
+// kernel still lets the running thread finish its slice, so a refusal could wait a few slices
+// behind the compute threads. A thread of the normal class that wakes preempts a SCHED_IDLE one
+// at once. Within a cgroup of its own (a container) such a thread yields only to the threads of
+// that cgroup; without one it yields to every normal thread of the machine.
+absl::Status MoveThisThreadToIdlePolicy();
+
+// Whether the calling thread runs under SCHED_IDLE.
+bool ThisThreadHasIdlePolicy();
+
 // The calling thread's nice value.
 int ThisThreadNice();
 
