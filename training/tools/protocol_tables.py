@@ -52,7 +52,15 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                 "without history noise (best at 5,500: 36,500 in all; "
                                                 "training/configs/protocol/scratch_c128_nonoise_continue.json, AdamW "
                                                 "restarted), validation-selected: never saw any test minute of either "
-                                                "file"))
+                                                "file"),
+              ("scratch_c128_nonoise_continue2", "scratch_c128_nonoise_continue trained 6,000 steps further at the "
+                                                 "same rate, without history noise (training/configs/protocol/"
+                                                 "scratch_c128_nonoise_continue2.json, AdamW restarted), "
+                                                 "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_lowlr", "scratch_c128_nonoise_continue trained 6,000 steps further at 2e-5 "
+                                             "instead of 5e-5, without history noise (training/configs/protocol/"
+                                             "scratch_c128_nonoise_lowlr.json, AdamW restarted), validation-selected: "
+                                             "never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
