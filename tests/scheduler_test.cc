@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <future>
 #include <sstream>
 #include <thread>
@@ -54,6 +55,18 @@ class SchedulerTest : public ::testing::Test {
   std::unique_ptr<Scheduler> Make(SchedulerOptions o) {
     o.clock = &clock_;
     return std::make_unique<Scheduler>(*engine_, o, &metrics_);
+  }
+  // A scheduler with one compute thread and one step helper (the encoding thread makes three)
+  // that has run one request to completion.
+  std::unique_ptr<Scheduler> RanOneRequest(SchedulerOptions o) {
+    o.compute_threads = 1;
+    o.step_threads = 2;
+    auto scheduler = Make(o);
+    auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
+    auto done = Watch(*w);
+    EXPECT_TRUE(scheduler->Submit(w).ok());
+    EXPECT_TRUE(done.get().ok());  // the compute thread and its helper have run a request
+    return scheduler;
   }
   std::unique_ptr<Engine> engine_;
   ManualClock clock_;
@@ -342,56 +355,46 @@ std::vector<int> ThreadStatField(int wanted) {
   return out;
 }
 std::vector<int> ThreadNiceValues() { return ThreadStatField(19); }
-int ThreadsUnderIdlePolicy() {
+long ThreadsUnderIdlePolicy() {
   const auto all = ThreadStatField(41);
-  return static_cast<int>(std::count(all.begin(), all.end(), SCHED_IDLE));
+  return static_cast<long>(std::count(all.begin(), all.end(), SCHED_IDLE));
 }
 
 // The compute thread, the step helper it shares its batch with and the encoding thread run at
 // the lowered priority; the calling thread does not.
+// The encoding thread changes its own priority when it starts, which may be after the request
+// ran: waits up to 5 s for `count` to reach `want`, and returns the last count.
+long AwaitCount(const std::function<long()>& count, long want) {
+  const auto give_up = std::chrono::steady_clock::now() + 5s;
+  while (count() < want && std::chrono::steady_clock::now() < give_up) std::this_thread::sleep_for(1ms);
+  return count();
+}
+
 TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsRunAtTheLoweredPriority) {
   const int base = ThisThreadNice();
-  const auto count_at = [](int nice) {
+  const auto count_at = [base]() -> long {
     const auto all = ThreadNiceValues();
-    return std::count(all.begin(), all.end(), nice);
+    return std::count(all.begin(), all.end(), base + 7);
   };
-  const long before = count_at(base + 7);
+  const long before = count_at();
   SchedulerOptions o;
-  o.compute_threads = 1;
-  o.step_threads = 2;
   o.compute_nice = 7;
-  auto scheduler = Make(o);
-  auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
-  auto done = Watch(*w);
-  ASSERT_TRUE(scheduler->Submit(w).ok());
-  ASSERT_TRUE(done.get().ok());  // the compute thread and its helper have run a request
-  // The encoding thread lowers its priority when it starts, which may be after the request ran.
-  const auto give_up = std::chrono::steady_clock::now() + 5s;
-  while (count_at(base + 7) - before < 3 && std::chrono::steady_clock::now() < give_up)
-    std::this_thread::sleep_for(1ms);
-  EXPECT_EQ(count_at(base + 7) - before, 3) << "compute + step helper + encoding";
+  auto scheduler = RanOneRequest(o);
+  EXPECT_EQ(AwaitCount(count_at, before + 3) - before, 3) << "compute + step helper + encoding";
   EXPECT_EQ(ThisThreadNice(), base);
   EXPECT_FALSE(LowerThisThreadPriority(20).ok());
   EXPECT_FALSE(LowerThisThreadPriority(-1).ok());
 }
 
 // With the idle policy the same three threads run under SCHED_IDLE, and only they: the
-// calling thread (standing in for gRPC's) keeps the normal policy, so it preempts them.
+// calling thread (standing in for gRPC's) keeps the normal policy, so it preempts them. Idle
+// threads still run when nothing else wants the core, so the request completes.
 TEST_F(SchedulerTest, WithTheIdlePolicyComputeStepAndEncodingThreadsRunUnderSchedIdle) {
-  const int before = ThreadsUnderIdlePolicy();
+  const long before = ThreadsUnderIdlePolicy();
   SchedulerOptions o;
-  o.compute_threads = 1;
-  o.step_threads = 2;
   o.compute_idle_policy = true;
-  auto scheduler = Make(o);
-  auto w = WorkFor(testing::RandomScene(gen_, 2), 2, {SamplerKind::kDdim, 10});
-  auto done = Watch(*w);
-  ASSERT_TRUE(scheduler->Submit(w).ok());
-  ASSERT_TRUE(done.get().ok());  // idle threads still run when nothing else wants the core
-  const auto give_up = std::chrono::steady_clock::now() + 5s;
-  while (ThreadsUnderIdlePolicy() - before < 3 && std::chrono::steady_clock::now() < give_up)
-    std::this_thread::sleep_for(1ms);
-  EXPECT_EQ(ThreadsUnderIdlePolicy() - before, 3) << "compute + step helper + encoding";
+  auto scheduler = RanOneRequest(o);
+  EXPECT_EQ(AwaitCount(ThreadsUnderIdlePolicy, before + 3) - before, 3) << "compute + step helper + encoding";
   EXPECT_FALSE(ThisThreadHasIdlePolicy());
   scheduler.reset();
   EXPECT_EQ(ThreadsUnderIdlePolicy(), before) << "the threads are gone with the scheduler";
