@@ -60,7 +60,12 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
               ("scratch_c128_nonoise_lowlr", "scratch_c128_nonoise_continue trained 6,000 steps further at 2e-5 "
                                              "instead of 5e-5, without history noise (training/configs/protocol/"
                                              "scratch_c128_nonoise_lowlr.json, AdamW restarted), validation-selected: "
-                                             "never saw any test minute of either file"))
+                                             "never saw any test minute of either file"),
+              ("scratch_c128_nonoise_continue3", "scratch_c128_nonoise_continue2 (shipped 2026-12-22) trained 6,000 "
+                                                 "steps further at the same rate, without history noise "
+                                                 "(training/configs/protocol/scratch_c128_nonoise_continue3.json, "
+                                                 "AdamW restarted), validation-selected: never saw any test minute of "
+                                                 "either file"))
 
 
 def lever_rows(results, sampler):
