@@ -74,6 +74,13 @@ set(EQUIDIFF_NGSIM_SUBSET "${CMAKE_SOURCE_DIR}/../shared/data/ngsim/us101-trajec
 add_executable(scene_errors_test scene_errors_test.cc)
 target_link_libraries(scene_errors_test PRIVATE equidiff_eval GTest::gtest GTest::gtest_main)
 add_test(NAME scene_errors_test COMMAND scene_errors_test)
+# The evaluator end to end: per-scene output against its summary, calibration under rotation.
+find_program(EVAL_TEST_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(EVAL_TEST_PYTHON)
+  add_test(NAME eval_tool_test COMMAND ${EVAL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval_tool_test.py)
+  set_tests_properties(eval_tool_test PROPERTIES ENVIRONMENT
+    "EQUIDIFF_BUILD_DATASET=$<TARGET_FILE:build_dataset>;EQUIDIFF_EVAL=$<TARGET_FILE:equidiff_eval_tool>;EQUIDIFF_WEIGHTS=${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors;EQUIDIFF_NGSIM_SUBSET=${EQUIDIFF_NGSIM_SUBSET}")
+endif()
 
 foreach(t ngsim_reader_test sample_builder_test)
   add_executable(${t} ${t}.cc)
@@ -199,7 +206,7 @@ equidiff_help_test(equidiff_server
   "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin")
 equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
-equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,name,precision")
+equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,scenes_json,name,precision")
 equidiff_help_test(build_dataset "out,skip_malformed,location,name,sample_stride")
 
 # The docs are complete on their own: links and anchors in README.md and docs/, and the docs/

@@ -1,10 +1,12 @@
 // The honest-protocol statistics of the evaluator (docs/evaluation.md): the heading frame and its
 // fallbacks, the split of an error along and across the heading, the averaging term of a mean of
-// N samples, and the vehicle bootstrap of the ratio to constant velocity.
+// N samples, the vehicle bootstrap of the ratio to constant velocity, and the calibration split
+// along and across the heading (1-D KDE NLL, truths outside the samples' range).
 #include "equidiff/eval/scene_errors.h"
 
 #include <cmath>
 
+#include "equidiff/eval/metrics.h"
 #include "gtest/gtest.h"
 
 namespace equidiff::eval {
@@ -28,6 +30,12 @@ TEST(Heading, LastSecondThenLastStepThenFallback) {
   u = Heading(Line({5, 5}, {0, 0}, 15));  // standing still
   EXPECT_EQ(u.x, 0.0);
   EXPECT_EQ(u.y, 1.0);
+  EXPECT_FALSE(MovingHeading(Line({5, 5}, {0, 0}, 15)).has_value());
+  EXPECT_TRUE(MovingHeading(creeping).has_value());
+  const SceneErrors still = MakeSceneErrors(1, Line({5, 5}, {0, 0}, 15), {Line({5, 5}, {0, 0}, 25)},
+                                            Line({5, 5}, {0, 0}, 25), Line({5, 5}, {0, 0}, 25));
+  EXPECT_TRUE(still.standing_still);
+  EXPECT_NEAR(ProtocolJson({still}, 1, 10, 1)["calibration"]["standing_still_share"].get<double>(), 1.0, 1e-12);
 }
 
 TEST(SceneErrors, SplitsAlongAndAcrossAndMeasuresAveraging) {
@@ -89,6 +97,42 @@ TEST(ProtocolJson, EstimatesTheModelMeanByRemovingTheAveragingTerm) {
   EXPECT_NEAR(j["averaging"]["rmse_mean_of_samples"][4].get<double>(), std::sqrt(5.0), 1e-12);
   EXPECT_NEAR(j["averaging"]["rmse_model_mean_estimate"][4].get<double>(), 2.0, 1e-12);
   EXPECT_NEAR(j["averaging"]["rms_averaging_term"][4].get<double>(), 1.0, 1e-12);
+}
+
+TEST(KdeNll1d, MatchesTheClosedFormForTwoSamples) {
+  // Samples -1 and +1: unbiased variance 2, Scott's 1-D factor 2^(-1/5), so the kernel variance
+  // is 2 * 2^(-2/5) + 1e-4; at y = 0 both kernels give the same density.
+  const double bw2 = 2.0 * std::pow(2.0, -0.4) + 1e-4;
+  EXPECT_NEAR(KdeNll1d({-1.0, 1.0}, 0.0), 0.5 / bw2 + 0.5 * std::log(2 * M_PI * bw2), 1e-12);
+  // Translation moves nothing; a collapsed set is kept finite by the floor.
+  EXPECT_NEAR(KdeNll1d({99.0, 101.0}, 100.0), KdeNll1d({-1.0, 1.0}, 0.0), 1e-9);
+  EXPECT_NEAR(KdeNll1d({3.0, 3.0}, 4.0), 0.5 / 1e-4 + 0.5 * std::log(2 * M_PI * 1e-4), 1e-6);
+}
+
+TEST(SceneErrors, SplitsCalibrationAlongAndAcrossTheHeading) {
+  // Heading +y; samples spread 1 m along it and collapsed across it; the truth is inside the
+  // along-track range and 0.5 m to the side of every sample.
+  const std::vector<Point> history = Line({0, 0}, {0, 1}, 15);
+  const std::vector<Point> truth = Line({0.5, 15}, {0, 1}, 25);
+  std::vector<std::vector<Point>> samples;
+  for (double d : {-1.0, 0.0, 1.0}) {
+    samples.push_back(Line({0, 15 + d}, {0, 1}, 25));
+  }
+  const SceneErrors e = MakeSceneErrors(1, history, samples, truth, truth);
+  std::vector<double> along = {-1.0, 0.0, 1.0}, cross = {0.0, 0.0, 0.0};
+  for (int h = 0; h < 5; ++h) {
+    EXPECT_EQ(e.outside_along[h], 0.0);
+    EXPECT_EQ(e.outside_cross[h], 1.0);
+    // Cross-track is x turned: u = (0, 1), so c = -x.
+    EXPECT_NEAR(e.nll_cross[h], KdeNll1d(cross, -0.5), 1e-9);
+    EXPECT_NEAR(e.nll_along[h], KdeNll1d(along, 0.0), 1e-9);
+  }
+  EXPECT_GT(e.nll_cross[4], 1000.0);  // the floor's 1e-4 m^2 against 0.5 m: far outside
+  const nlohmann::json j = ProtocolJson({e, e, e}, 3, 10, 1)["calibration"];
+  EXPECT_NEAR(j["outside_range_cross"][2].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(j["outside_range_along"][2].get<double>(), 0.0, 1e-12);
+  EXPECT_NEAR(j["outside_range_if_calibrated"].get<double>(), 0.5, 1e-12);
+  EXPECT_NEAR(j["nll_cross"]["median"][0].get<double>(), e.nll_cross[0], 1e-12);
 }
 
 }  // namespace

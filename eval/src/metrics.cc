@@ -1,5 +1,6 @@
 #include "equidiff/eval/metrics.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -55,6 +56,26 @@ double KdeNll(const std::vector<Point>& pts, Point y) {
   for (double v : e) s += std::exp(v - best);
   const double log_density = best + std::log(s / n) - std::log(2 * M_PI) - 0.5 * std::log(det);
   return -log_density;
+}
+
+double KdeNll1d(const std::vector<double>& v, double y) {
+  const size_t n = v.size();
+  double mean = 0;
+  for (double x : v) mean += x;
+  mean /= n;
+  double var = 0;
+  for (double x : v) var += (x - mean) * (x - mean);
+  const double f2 = std::pow(static_cast<double>(n), -2.0 / 5.0);  // Scott factor^2 in 1-D
+  const double bw2 = var / (n > 1 ? n - 1 : 1) * f2 + 1e-4;
+  double best = -std::numeric_limits<double>::infinity();
+  std::vector<double> e(n);
+  for (size_t i = 0; i < n; ++i) {
+    e[i] = -0.5 * (y - v[i]) * (y - v[i]) / bw2;
+    best = std::max(best, e[i]);
+  }
+  double s = 0;
+  for (double x : e) s += std::exp(x - best);
+  return -(best + std::log(s / n) - 0.5 * std::log(2 * M_PI * bw2));
 }
 
 void SampleMetrics::Add(const std::vector<std::vector<Point>>& samples, const std::vector<Point>& y) {

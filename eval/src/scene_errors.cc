@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <random>
 
 #include "equidiff/eval/metrics.h"
@@ -29,9 +30,54 @@ std::array<double, 5> Rmse(const std::vector<SceneErrors>& s, HorizonSq SceneErr
 
 nlohmann::json ToJson(const std::array<double, 5>& v) { return nlohmann::json(std::vector<double>(v.begin(), v.end())); }
 
+// Along- and cross-track coordinates of the samples and the truth at step t: their NLL and
+// whether the truth lies outside the samples' range.
+void AddCalibration(const std::vector<std::vector<Point>>& samples, Point truth, int t, Point u, size_t h,
+                    SceneErrors* e) {
+  std::vector<double> along, cross;
+  for (const auto& s : samples) {
+    along.push_back(s[t].x * u.x + s[t].y * u.y);
+    cross.push_back(u.x * s[t].y - u.y * s[t].x);
+  }
+  const double ya = truth.x * u.x + truth.y * u.y, yc = u.x * truth.y - u.y * truth.x;
+  auto outside = [](const std::vector<double>& v, double y) {
+    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+    return (y < *lo || y > *hi) ? 1.0 : 0.0;
+  };
+  e->nll_along[h] = KdeNll1d(along, ya);
+  e->nll_cross[h] = KdeNll1d(cross, yc);
+  e->outside_along[h] = outside(along, ya);
+  e->outside_cross[h] = outside(cross, yc);
+}
+
+// Mean and median over scenes of one calibration field, per horizon.
+nlohmann::json MeanAndMedian(const std::vector<SceneErrors>& s, std::array<double, 5> SceneErrors::*field) {
+  nlohmann::json mean = nlohmann::json::array(), median = nlohmann::json::array();
+  for (int h = 0; h < 5; ++h) {
+    std::vector<double> v;
+    for (const auto& e : s) v.push_back((e.*field)[h]);
+    double total = 0;
+    for (double x : v) total += x;
+    mean.push_back(v.empty() ? 0.0 : total / v.size());
+    std::sort(v.begin(), v.end());
+    median.push_back(v.empty() ? 0.0 : v[v.size() / 2]);
+  }
+  return {{"mean", mean}, {"median", median}};
+}
+
+// The share of scenes whose heading frame is the fallback: there, "along" and "across" are the
+// map's axes and do not turn with the scene.
+double StandingStillShare(const std::vector<SceneErrors>& s) {
+  double still = 0;
+  for (const auto& e : s) still += e.standing_still;
+  return s.empty() ? 0.0 : still / s.size();
+}
+
 }  // namespace
 
-Point Heading(const std::vector<Point>& h) {
+Point Heading(const std::vector<Point>& h) { return MovingHeading(h).value_or(Point{0, 1}); }
+
+std::optional<Point> MovingHeading(const std::vector<Point>& h) {
   const size_t n = h.size();
   auto unit = [](double dx, double dy, Point* u) {
     const double len = std::hypot(dx, dy);
@@ -44,7 +90,7 @@ Point Heading(const std::vector<Point>& h) {
       unit(h[n - 1].x - h[n - 6].x, h[n - 1].y - h[n - 6].y, &u))
     return u;
   if (n >= 2 && unit(h[n - 1].x - h[n - 2].x, h[n - 1].y - h[n - 2].y, &u)) return u;
-  return {0, 1};
+  return std::nullopt;
 }
 
 SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
@@ -52,6 +98,7 @@ SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
                             const std::vector<Point>& truth) {
   SceneErrors e;
   e.vehicle = vehicle;
+  e.standing_still = !MovingHeading(history).has_value();
   const Point u = Heading(history);
   const double n = static_cast<double>(samples.size());
   for (size_t h = 0; h < kHorizonSteps.size(); ++h) {
@@ -71,8 +118,18 @@ SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
     };
     split(mx - truth[t].x, my - truth[t].y, &e.model[h], &e.model_along[h], &e.model_cross[h]);
     split(cv[t].x - truth[t].x, cv[t].y - truth[t].y, &e.cv[h], &e.cv_along[h], &e.cv_cross[h]);
+    AddCalibration(samples, truth[t], t, u, h, &e);
   }
   return e;
+}
+
+nlohmann::json SceneErrorsJson(const SceneErrors& e, size_t dataset_index) {
+  return {{"index", dataset_index},       {"vehicle", e.vehicle}, {"standing_still", e.standing_still},
+          {"model_sq", ToJson(e.model)},  {"model_along_sq", ToJson(e.model_along)},
+          {"model_cross_sq", ToJson(e.model_cross)}, {"cv_sq", ToJson(e.cv)},
+          {"cv_along_sq", ToJson(e.cv_along)},       {"cv_cross_sq", ToJson(e.cv_cross)},
+          {"nll_along", ToJson(e.nll_along)},        {"nll_cross", ToJson(e.nll_cross)},
+          {"outside_along", ToJson(e.outside_along)}, {"outside_cross", ToJson(e.outside_cross)}};
 }
 
 std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& s, int resamples, uint64_t seed) {
@@ -133,7 +190,14 @@ nlohmann::json ProtocolJson(const std::vector<SceneErrors>& s, int samples_per_s
            {{"samples", samples_per_scene},
             {"rmse_mean_of_samples", ToJson(Rmse(s, &SceneErrors::model))},
             {"rmse_model_mean_estimate", ToJson(model_mean)},
-            {"rms_averaging_term", ToJson(averaging)}}}};
+            {"rms_averaging_term", ToJson(averaging)}}},
+          {"calibration",
+           {{"nll_along", MeanAndMedian(s, &SceneErrors::nll_along)},
+            {"nll_cross", MeanAndMedian(s, &SceneErrors::nll_cross)},
+            {"outside_range_along", MeanAndMedian(s, &SceneErrors::outside_along)["mean"]},
+            {"outside_range_cross", MeanAndMedian(s, &SceneErrors::outside_cross)["mean"]},
+            {"outside_range_if_calibrated", 2.0 / (samples_per_scene + 1)},
+            {"standing_still_share", StandingStillShare(s)}}}};
 }
 
 }  // namespace equidiff::eval

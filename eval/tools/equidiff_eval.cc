@@ -28,6 +28,9 @@ ABSL_FLAG(uint64_t, seed, 1, "scene i uses noise streams (seed + i, sample)");
 ABSL_FLAG(bool, rotate, false, "rotate every scene and its noise by a random angle about the target");
 ABSL_FLAG(int, threads, 2, "engine threads");
 ABSL_FLAG(std::string, json, "", "write the results as JSON here");
+ABSL_FLAG(std::string, scenes_json, "",
+          "also write every scene's errors and calibration here (dataset index, vehicle, per horizon): to find "
+          "the scenes that rule a mean");
 ABSL_FLAG(std::string, name, "", "label for the markdown row");
 ABSL_FLAG(int, bootstrap, 2000, "vehicle resamples for the 95 % intervals of the ratio to constant velocity");
 ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kFp32,
@@ -154,6 +157,11 @@ int main(int argc, char** argv) {
                         {"ms_per_scene_per_thread", 1e3 * seconds * threads / n},
                         {"threads", threads}};
   if (!absl::GetFlag(FLAGS_json).empty()) std::ofstream(absl::GetFlag(FLAGS_json)) << out.dump(2) << "\n";
+  if (!absl::GetFlag(FLAGS_scenes_json).empty()) {
+    nlohmann::json scenes = nlohmann::json::array();
+    for (size_t i = 0; i < n; ++i) scenes.push_back(eval::SceneErrorsJson(per_scene[i], pick[i]));
+    std::ofstream(absl::GetFlag(FLAGS_scenes_json)) << scenes.dump() << "\n";
+  }
   auto row = [](const std::string& name, const nlohmann::json& v) {
     std::string s = "| " + name + " |";
     for (double x : v) s += absl::StrFormat(" %.2f |", x);
@@ -178,6 +186,13 @@ int main(int argc, char** argv) {
               row("across heading: model", proto["heading_frame"]["model_cross"]).c_str(),
               row("across heading: CV", proto["heading_frame"]["cv_cross"]).c_str());
   std::printf("%s\n", row("model mean (N -> inf, estimated)", proto["averaging"]["rmse_model_mean_estimate"]).c_str());
+  const nlohmann::json& cal = proto["calibration"];
+  std::printf("%s\n%s\n%s\n%s\n", row("NLL along heading (mean)", cal["nll_along"]["mean"]).c_str(),
+              row("NLL across heading (mean)", cal["nll_cross"]["mean"]).c_str(),
+              row("truth outside the samples, along", cal["outside_range_along"]).c_str(),
+              row("truth outside the samples, across", cal["outside_range_cross"]).c_str());
+  std::printf("(calibrated samples leave the truth outside their range in %.3f of the scenes)\n",
+              cal["outside_range_if_calibrated"].get<double>());
   std::printf("\n%zu scenes in %.1f s (%d threads, %s)\n", n, seconds, threads, PrecisionName((*engine)->precision()));
   return 0;
 }

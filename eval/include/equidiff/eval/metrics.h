@@ -40,4 +40,9 @@ std::vector<Point> ConstantVelocity(const std::vector<Point>& history, int windo
 // covariance, as scipy.stats.gaussian_kde; a 1e-4 m^2 floor keeps it finite for collapsed sets).
 double KdeNll(const std::vector<Point>& points, Point y);
 
+// The same for one coordinate (Scott's 1-D factor n^(-1/5), the same 1e-4 m^2 floor): with the
+// samples projected on the target's heading frame, it splits the NLL into along-track and
+// cross-track parts (docs/evaluation.md#calibration-along-and-across-the-heading-measured).
+double KdeNll1d(const std::vector<double>& values, double y);
+
 }  // namespace equidiff::eval

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "equidiff/scene.h"
@@ -19,20 +20,31 @@ using HorizonSq = std::array<double, 5>;
 
 struct SceneErrors {
   int32_t vehicle = 0;
+  bool standing_still = false;  // the heading is the fallback (0, 1): see Heading
   HorizonSq model{}, model_along{}, model_cross{};  // mean of the N samples
   HorizonSq cv{}, cv_along{}, cv_cross{};           // constant velocity, last 0.2 s
   // tr(Cov of the N samples) / N: the expected squared error that averaging only N samples adds
   // to the error of the model's true mean. Subtracting it estimates the mean-of-infinity error.
   HorizonSq averaging{};
+  // Calibration in the heading frame, per horizon: the 1-D KDE NLL of the truth under the
+  // samples' along- and cross-track coordinates, and 1 where the truth lies outside the samples'
+  // range (for N samples from the right distribution that happens with probability 2 / (N + 1)).
+  std::array<double, 5> nll_along{}, nll_cross{}, outside_along{}, outside_cross{};
 };
 
 // Unit heading of the target at "now": its last 1 s displacement, or its last displacement if
 // that is under 0.5 m, or (0, 1) for a vehicle standing still (documented fallback).
 Point Heading(const std::vector<Point>& history);
+// The same without the fallback: nothing for a target that has not moved in its last step.
+std::optional<Point> MovingHeading(const std::vector<Point>& history);
 
 SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
                             const std::vector<std::vector<Point>>& samples, const std::vector<Point>& cv,
                             const std::vector<Point>& truth);
+
+// One scene's record for --scenes_json: its dataset index, vehicle, and every field above per
+// horizon (the errors as squares, as kept).
+nlohmann::json SceneErrorsJson(const SceneErrors& e, size_t dataset_index);
 
 struct Interval {
   double value = 0, lo = 0, hi = 0;
@@ -41,7 +53,8 @@ struct Interval {
 // RMSE(model) / RMSE(cv) per horizon, with a percentile bootstrap over vehicles.
 std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& scenes, int resamples, uint64_t seed);
 
-// Everything above as JSON: ratios with intervals, along/cross RMSE, the averaging decomposition.
+// Everything above as JSON: ratios with intervals, along/cross RMSE, the averaging decomposition,
+// and the along/cross calibration (mean and median NLL, share of truths outside the samples' range).
 nlohmann::json ProtocolJson(const std::vector<SceneErrors>& scenes, int samples_per_scene, int resamples,
                             uint64_t seed);
 
