@@ -65,7 +65,16 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                  "steps further at the same rate, without history noise "
                                                  "(training/configs/protocol/scratch_c128_nonoise_continue3.json, "
                                                  "AdamW restarted), validation-selected: never saw any test minute of "
-                                                 "either file"))
+                                                 "either file"),
+              ("scratch_c128_nonoise_us101mix", "scratch_c128_nonoise_continue3 trained 6,000 steps further at the same "
+                                                "rate, without history noise, three batches in four from US-101 instead "
+                                                "of one in two (training/configs/protocol/scratch_c128_nonoise_us101mix."
+                                                "json, AdamW restarted), validation-selected: never saw any test minute "
+                                                "of either file"),
+              ("scratch_c128_nonoise_sim", "scratch_c128_nonoise_continue3 trained 6,000 steps further at the same rate, "
+                                           "without history noise, one batch in five from the simulated train runs "
+                                           "(training/configs/protocol/scratch_c128_nonoise_sim.json, AdamW restarted), "
+                                           "validation-selected: never saw any test minute of either real file"))
 
 
 def lever_rows(results, sampler):
@@ -107,6 +116,13 @@ def shipped_table(results, prefix, sampler):
         av = p["averaging"]
         out.append("| EquiDiff model mean (N → ∞, estimated) | " + " | ".join(f"{x:.2f}" for x in av["rmse_model_mean_estimate"]) + " |")
         out.append("| RMS averaging term √(tr Σ / N) | " + " | ".join(f"{x:.2f}" for x in av["rms_averaging_term"]) + " |")
+        cal = p.get("calibration")
+        if cal:   # results written before the evaluator split the NLL have none
+            for side in ("along", "cross"):
+                out.append(f"| NLL {side} heading, mean / median | " + " | ".join(
+                    f"{m:.2f} / {d:.2f}" for m, d in zip(cal[f"nll_{side}"]["mean"], cal[f"nll_{side}"]["median"])) + " |")
+                out.append(f"| truth outside the samples, {side} (calibrated: {cal['outside_range_if_calibrated']:.3f}) | " +
+                           " | ".join(f"{x:.3f}" for x in cal[f"outside_range_{side}"]) + " |")
         e = ev["equidiff"]
         out.append(f"\nminADE {e['min_ade']:.2f}, minFDE {e['min_fde']:.2f}, miss rate {e['miss_rate']:.3f}, "
                    f"NLL at 1..5 s " + " ".join(f"{x:.2f}" for x in e["nll"]))
