@@ -203,12 +203,13 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
 // operand. Rounding both operands of a k = 128 dot product with random-signed errors gives about
 // 2^-9 / sqrt(3) * sqrt(2) = 0.16 % of the terms' root sum of squares, and 18 products in
 // sequence (lift, 4 x 4 per block, out) add up through the residual stream. Measured on these
-// rows (MakeRows' fixed seed 21): 0.33 % relative RMS, 5.9 % of the output's RMS at the worst
-// element with the 48,500-step weights shipped on 2026-12-22 (0.32 % and 2.7 % with 42,500 steps,
-// 0.32 % and 3.1 % with 31,000, 0.36 % and 5.5 % with 25,000, 0.33 % and 2.6 % with stage 4;
-// docs/precision.md). The worst element is one of 400 x 25 x 2 and moves most from weights to
-// weights. The bounds, 1.5 % and 8 %, leave a factor of about 4.5 and 1.35; a wrong pair order,
-// a lost k-pair or a mis-packed W is off by tens of per cent, far outside them.
+// rows (MakeRows' fixed seed 21): 0.33 % relative RMS, 3.7 % of the output's RMS at the worst
+// element with the 54,500-step weights shipped on 2026-12-22 (0.33 % and 5.9 % with 48,500 steps,
+// 0.32 % and 2.7 % with 42,500, 0.32 % and 3.1 % with 31,000, 0.36 % and 5.5 % with 25,000,
+// 0.33 % and 2.6 % with stage 4; docs/precision.md). The worst element is one of 400 x 25 x 2
+// and moves most from weights to weights. The bounds, 1.5 % and 8 %, leave a factor of about 4.5
+// and 2 (1.35 for the 48,500-step weights); a wrong pair order, a lost k-pair or a mis-packed W
+// is off by tens of per cent, far outside them.
 TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   REQUIRE_BF16();
   auto fp32 = LoadShipped(Precision::kFp32);

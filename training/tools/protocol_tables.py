@@ -74,7 +74,13 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
               ("scratch_c128_nonoise_sim", "scratch_c128_nonoise_continue3 trained 6,000 steps further at the same rate, "
                                            "without history noise, one batch in five from the simulated train runs "
                                            "(training/configs/protocol/scratch_c128_nonoise_sim.json, AdamW restarted), "
-                                           "validation-selected: never saw any test minute of either real file"))
+                                           "validation-selected: never saw any test minute of either real file"),
+              ("scratch_c128_nonoise_i80lateral", "scratch_c128_nonoise_continue3 trained 6,000 steps further at the "
+                                                  "same rate, without history noise, the cross-track part of the noise "
+                                                  "error of I-80 batches left out of the loss (lane-centre lateral "
+                                                  "positions; training/configs/protocol/scratch_c128_nonoise_i80lateral."
+                                                  "json, AdamW restarted), validation-selected: never saw any test "
+                                                  "minute of either file"))
 
 
 def lever_rows(results, sampler):
