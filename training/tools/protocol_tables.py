@@ -80,7 +80,11 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                   "error of I-80 batches left out of the loss (lane-centre lateral "
                                                   "positions; training/configs/protocol/scratch_c128_nonoise_i80lateral."
                                                   "json, AdamW restarted), validation-selected: never saw any test "
-                                                  "minute of either file"))
+                                                  "minute of either file"),
+              ("scratch_c128_nonoise_i80lateral2", "scratch_c128_nonoise_i80lateral (shipped 2026-12-22) trained 6,000 "
+                                                   "steps further the same way (training/configs/protocol/"
+                                                   "scratch_c128_nonoise_i80lateral2.json, AdamW restarted), "
+                                                   "validation-selected: never saw any test minute of either file"))
 
 
 def lever_rows(results, sampler):
