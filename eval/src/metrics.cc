@@ -25,6 +25,19 @@ nlohmann::json PointMetrics::ToJson() const {
   return j;
 }
 
+namespace {
+
+// log(mean(exp(e))) without overflow: the log density of an equal-weight kernel mixture.
+double LogMeanExp(const std::vector<double>& e) {
+  double best = -std::numeric_limits<double>::infinity();
+  for (double v : e) best = std::max(best, v);
+  double s = 0;
+  for (double v : e) s += std::exp(v - best);
+  return best + std::log(s / e.size());
+}
+
+}  // namespace
+
 double KdeNll(const std::vector<Point>& pts, Point y) {
   const size_t n = pts.size();
   double mx = 0, my = 0;
@@ -44,18 +57,12 @@ double KdeNll(const std::vector<Point>& pts, Point y) {
   cxy = cxy / denom * f2;
   const double det = cxx * cyy - cxy * cxy;
   const double ixx = cyy / det, iyy = cxx / det, ixy = -cxy / det;
-  // log-sum-exp over kernels.
-  double best = -std::numeric_limits<double>::infinity();
   std::vector<double> e(n);
   for (size_t i = 0; i < n; ++i) {
     const double dx = y.x - pts[i].x, dy = y.y - pts[i].y;
     e[i] = -0.5 * (dx * dx * ixx + 2 * dx * dy * ixy + dy * dy * iyy);
-    best = std::max(best, e[i]);
   }
-  double s = 0;
-  for (double v : e) s += std::exp(v - best);
-  const double log_density = best + std::log(s / n) - std::log(2 * M_PI) - 0.5 * std::log(det);
-  return -log_density;
+  return -(LogMeanExp(e) - std::log(2 * M_PI) - 0.5 * std::log(det));
 }
 
 double KdeNll1d(const std::vector<double>& v, double y) {
@@ -67,15 +74,9 @@ double KdeNll1d(const std::vector<double>& v, double y) {
   for (double x : v) var += (x - mean) * (x - mean);
   const double f2 = std::pow(static_cast<double>(n), -2.0 / 5.0);  // Scott factor^2 in 1-D
   const double bw2 = var / (n > 1 ? n - 1 : 1) * f2 + 1e-4;
-  double best = -std::numeric_limits<double>::infinity();
   std::vector<double> e(n);
-  for (size_t i = 0; i < n; ++i) {
-    e[i] = -0.5 * (y - v[i]) * (y - v[i]) / bw2;
-    best = std::max(best, e[i]);
-  }
-  double s = 0;
-  for (double x : e) s += std::exp(x - best);
-  return -(best + std::log(s / n) - 0.5 * std::log(2 * M_PI * bw2));
+  for (size_t i = 0; i < n; ++i) e[i] = -0.5 * (y - v[i]) * (y - v[i]) / bw2;
+  return -(LogMeanExp(e) - 0.5 * std::log(2 * M_PI * bw2));
 }
 
 void SampleMetrics::Add(const std::vector<std::vector<Point>>& samples, const std::vector<Point>& y) {

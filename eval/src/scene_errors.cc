@@ -30,16 +30,20 @@ std::array<double, 5> Rmse(const std::vector<SceneErrors>& s, HorizonSq SceneErr
 
 nlohmann::json ToJson(const std::array<double, 5>& v) { return nlohmann::json(std::vector<double>(v.begin(), v.end())); }
 
+// A vector's components along the unit heading u and across it (to its left).
+double Along(double dx, double dy, Point u) { return dx * u.x + dy * u.y; }
+double Across(double dx, double dy, Point u) { return u.x * dy - u.y * dx; }
+
 // Along- and cross-track coordinates of the samples and the truth at step t: their NLL and
 // whether the truth lies outside the samples' range.
 void AddCalibration(const std::vector<std::vector<Point>>& samples, Point truth, int t, Point u, size_t h,
                     SceneErrors* e) {
   std::vector<double> along, cross;
   for (const auto& s : samples) {
-    along.push_back(s[t].x * u.x + s[t].y * u.y);
-    cross.push_back(u.x * s[t].y - u.y * s[t].x);
+    along.push_back(Along(s[t].x, s[t].y, u));
+    cross.push_back(Across(s[t].x, s[t].y, u));
   }
-  const double ya = truth.x * u.x + truth.y * u.y, yc = u.x * truth.y - u.y * truth.x;
+  const double ya = Along(truth.x, truth.y, u), yc = Across(truth.x, truth.y, u);
   auto outside = [](const std::vector<double>& v, double y) {
     const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
     return (y < *lo || y > *hi) ? 1.0 : 0.0;
@@ -111,7 +115,7 @@ SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
     for (const auto& s : samples) var += (s[t].x - mx) * (s[t].x - mx) + (s[t].y - my) * (s[t].y - my);
     e.averaging[h] = samples.size() > 1 ? var / (n - 1) / n : 0.0;
     auto split = [&](double dx, double dy, double* sq, double* along, double* cross) {
-      const double a = dx * u.x + dy * u.y, c = u.x * dy - u.y * dx;
+      const double a = Along(dx, dy, u), c = Across(dx, dy, u);
       *sq = dx * dx + dy * dy;
       *along = a * a;
       *cross = c * c;

@@ -7,6 +7,9 @@ import json
 import os
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from tools.select_model import score   # noqa: E402
+
 SETS = (("us101t", "US-101"), ("i80t", "I-80"))
 
 
@@ -96,7 +99,7 @@ def lever_rows(results, sampler):
         if not all(os.path.exists(p) for p in files.values()):
             continue
         ev = {k: load(p) for k, p in files.items()}
-        val_mean = sum(sum(r[0] for r in ev[(s, "val")]["protocol"]["rmse_ratio_to_cv"]) / 5 for s, _ in SETS) / 2
+        val_mean = score({s: ev[(s, "val")] for s, _ in SETS})   # the selection rule's score
         rows.append(f"| {name} | {comment} | {val_mean:.3f} | " +
                     " | ".join(ratio_cell(ev[(s, 'val')], interval=False) for s, _ in SETS) + " | " +
                     " | ".join(ratio_cell(ev[(s, 'test')]) for s, _ in SETS) + " |")
