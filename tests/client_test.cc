@@ -207,6 +207,10 @@ TEST_F(ClientServerTest, ShortRunsReturnOnlyAfterTheirLastCallback) {
     ASSERT_EQ(r.ok, r.completed) << "run " << run;
     ASSERT_EQ(r.completed, r.sent) << "run " << run;
     ASSERT_GT(r.ok, 0) << "run " << run;
+    // Every call's ClientContext (which holds the channel) is gone too: had a gRPC thread been
+    // left to destroy one, it could drop the channel's last reference and, with it, the
+    // completion queue that thread polls (a double free ASan caught in CI).
+    ASSERT_EQ(o.channel.use_count(), 1) << "run " << run;
   }
 }
 

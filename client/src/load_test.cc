@@ -9,7 +9,7 @@
 #include <mutex>
 #include <memory>
 #include <numeric>
-#include <set>
+#include <map>
 #include <thread>
 
 #include "absl/strings/str_format.h"
@@ -126,12 +126,28 @@ namespace {
 
 // What one run's calls share. RunLoad returns only once `in_flight` is back to 0, and a callback
 // touches nothing of it after that last decrement, so no callback outlives the state it uses.
+//
+// The run, not the callbacks, owns the calls, and RunLoad's own thread destroys them: a call's
+// ClientContext holds a reference to the channel, and gRPC destroys a callback after it returns,
+// on its own polling thread. Had the callback owned its call, that thread could drop the
+// channel's last reference once RunLoad and its caller were gone, and a channel destroyed there
+// frees the polling threads' completion queue under them (ASan caught the double free).
 struct LoadRun {
   std::mutex mu;
   std::condition_variable cv;
   int64_t in_flight = 0;
-  std::set<std::shared_ptr<Call>> outstanding;  // to cancel what is left past the last deadline
+  std::map<Call*, std::shared_ptr<Call>> outstanding;  // to cancel what is left past the last deadline
+  std::vector<std::shared_ptr<Call>> finished;         // destroyed by RunLoad's thread
 };
+
+// Destroys the finished calls outside the run's lock (a ClientContext's destructor calls into gRPC).
+void ReleaseFinished(LoadRun& run, std::unique_lock<std::mutex>& l) {
+  std::vector<std::shared_ptr<Call>> finished;
+  finished.swap(run.finished);
+  l.unlock();
+  finished.clear();
+  l.lock();
+}
 
 // The measured call's outcome, under the run's lock.
 void Record(const Call& call, const grpc::Status& status, Clock::time_point now, Clock::time_point measure_from,
@@ -167,14 +183,15 @@ LoadReport RunLoad(const LoadOptions& o) {
   const auto measure_from = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.warmup_s));
   const auto end = measure_from + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.duration_s));
   std::function<void()> send;
-  auto done = [&](const std::shared_ptr<Call>& call, const grpc::Status& status) {
+  auto done = [&](Call* call, const grpc::Status& status) {
     const auto now = Clock::now();
     // Closed loop: the replacement is in flight before this call stops counting, so in_flight
     // cannot touch 0 (and let RunLoad return) while a replacement is still to be sent.
     if (o.rate <= 0 && now < end) send();
     std::lock_guard<std::mutex> l(run.mu);
     Record(*call, status, now, measure_from, report);
-    run.outstanding.erase(call);
+    auto owned = run.outstanding.extract(call);
+    run.finished.push_back(std::move(owned.mapped()));
     --run.in_flight;
     run.cv.notify_all();  // under the lock: RunLoad cannot return (and destroy cv) before this
   };
@@ -189,10 +206,11 @@ LoadReport RunLoad(const LoadOptions& o) {
     {
       std::lock_guard<std::mutex> l(run.mu);
       ++run.in_flight;
-      run.outstanding.insert(call);
+      run.outstanding.emplace(call.get(), call);
       if (call->measured) ++report.sent;
     }
-    stub->async()->Predict(&call->ctx, &req, &call->response, [call, &done](grpc::Status s) { done(call, s); });
+    Call* raw = call.get();  // owned by run.outstanding until done() hands it to run.finished
+    stub->async()->Predict(&raw->ctx, &req, &raw->response, [raw, &done](grpc::Status s) { done(raw, s); });
   };
 
   if (o.rate > 0) {
@@ -214,6 +232,7 @@ LoadReport RunLoad(const LoadOptions& o) {
   std::unique_lock<std::mutex> l(run.mu);
   while (Clock::now() < end || run.in_flight > 0) {
     run.cv.wait_for(l, std::chrono::milliseconds(200));
+    ReleaseFinished(run, l);
     if (o.progress && Clock::now() - last_print > std::chrono::seconds(1)) {
       last_print = Clock::now();
       const double el = std::chrono::duration<double>(last_print - t0).count();
@@ -222,12 +241,14 @@ LoadReport RunLoad(const LoadOptions& o) {
     }
     if (!cancelled && Clock::now() > cancel_at) {
       cancelled = true;
-      const std::vector<std::shared_ptr<Call>> left(run.outstanding.begin(), run.outstanding.end());
+      std::vector<std::shared_ptr<Call>> left;
+      for (const auto& [raw, c] : run.outstanding) left.push_back(c);
       l.unlock();  // a cancelled call's callback takes the lock
       for (const auto& c : left) c->ctx.TryCancel();
       l.lock();
     }
   }
+  ReleaseFinished(run, l);
   l.unlock();
   if (o.progress) std::fprintf(stderr, "\n");
   report.window_s = o.duration_s;
