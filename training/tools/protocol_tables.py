@@ -87,7 +87,20 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
               ("scratch_c128_nonoise_i80lateral2", "scratch_c128_nonoise_i80lateral (shipped 2026-12-22) trained 6,000 "
                                                    "steps further the same way (training/configs/protocol/"
                                                    "scratch_c128_nonoise_i80lateral2.json, AdamW restarted), "
-                                                   "validation-selected: never saw any test minute of either file"))
+                                                   "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_i80lateral3", "scratch_c128_nonoise_i80lateral2 trained 6,000 steps further the "
+                                                   "same way (training/configs/protocol/"
+                                                   "scratch_c128_nonoise_i80lateral3.json, AdamW restarted), "
+                                                   "validation-selected: never saw any test minute of either file"),
+              ("soup_12_13", "checkpoint averaging: the element-wise mean of the weights of scratch_c128_nonoise_i80lateral "
+                             "and scratch_c128_nonoise_i80lateral2 (training/tools/average_weights.py), no training"),
+              ("soup_10_11_12", "checkpoint averaging of the three levers started from scratch_c128_nonoise_continue3: "
+                                "scratch_c128_nonoise_us101mix, scratch_c128_nonoise_sim and "
+                                "scratch_c128_nonoise_i80lateral (a uniform soup), no training"),
+              ("soup_10_12_13", "checkpoint averaging of scratch_c128_nonoise_us101mix, scratch_c128_nonoise_i80lateral "
+                                "and scratch_c128_nonoise_i80lateral2, no training"),
+              ("soup_11_12_13", "checkpoint averaging of scratch_c128_nonoise_sim, scratch_c128_nonoise_i80lateral and "
+                                "scratch_c128_nonoise_i80lateral2, no training"))
 
 
 def lever_rows(results, sampler):
