@@ -203,13 +203,17 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
 // operand. Rounding both operands of a k = 128 dot product with random-signed errors gives about
 // 2^-9 / sqrt(3) * sqrt(2) = 0.16 % of the terms' root sum of squares, and 18 products in
 // sequence (lift, 4 x 4 per block, out) add up through the residual stream. Measured on these
-// rows (MakeRows' fixed seed 21): 0.33 % relative RMS, 3.7 % of the output's RMS at the worst
-// element with the 54,500-step weights shipped on 2026-12-22 (0.33 % and 5.9 % with 48,500 steps,
+// rows (MakeRows' fixed seed 21): 0.33 % relative RMS, 3.4 % of the output's RMS at the worst
+// element with the 77,500-step weights shipped on 2026-12-22 (3.7 % with 66,000 and 54,500 steps,
+// 0.33 % and 5.9 % with 48,500 steps,
 // 0.32 % and 2.7 % with 42,500, 0.32 % and 3.1 % with 31,000, 0.36 % and 5.5 % with 25,000,
 // 0.33 % and 2.6 % with stage 4; docs/precision.md). The worst element is one of 400 x 25 x 2
 // and moves most from weights to weights. The bounds, 1.5 % and 8 %, leave a factor of about 4.5
 // and 2 (1.35 for the 48,500-step weights); a wrong pair order, a lost k-pair or a mis-packed W
-// is off by tens of per cent, far outside them.
+// is off by tens of per cent, far outside them. The printout names the worst element's row and
+// the 99.9th percentile, to tell one outlying row from a spread-out error: run 15's weights (not
+// shipped for this reason) cross the bound at 10.1 % in row 58 (step 31), with the 99.9th
+// percentile at 2.5 % against 1.7-2.2 % for the weights before; row 58 was run 9's worst too.
 TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   REQUIRE_BF16();
   auto fp32 = LoadShipped(Precision::kFp32);
@@ -221,17 +225,23 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   RunDenoiser(*fp32, a, 400);
   RunDenoiser(*bf16, b, 400);
   double diff2 = 0, ref2 = 0, worst = 0;
-  long n = 0;
+  size_t worst_row = 0;
+  std::vector<double> abs_diffs;
   for (size_t i = 0; i < a.eps.size(); ++i)
     for (size_t t = 0; t < a.eps[i].size(); ++t) {
       const double d = b.eps[i][t] - a.eps[i][t];
       diff2 += d * d;
       ref2 += a.eps[i][t] * a.eps[i][t];
-      worst = std::max(worst, std::abs(d));
-      ++n;
+      if (std::abs(d) > worst) worst = std::abs(d), worst_row = i;
+      abs_diffs.push_back(std::abs(d));
     }
-  const double rel = std::sqrt(diff2 / ref2), worst_rel = worst / std::sqrt(ref2 / n);
-  std::printf("bf16 vs fp32 eps: relative RMS %.4f, worst element %.4f of the output's RMS\n", rel, worst_rel);
+  const double out_rms = std::sqrt(ref2 / abs_diffs.size());
+  const double rel = std::sqrt(diff2 / ref2), worst_rel = worst / out_rms;
+  // The tail, to tell one outlying element from a spread-out error when the bound is crossed.
+  std::sort(abs_diffs.begin(), abs_diffs.end());
+  const double p999_rel = abs_diffs[static_cast<size_t>(0.999 * (abs_diffs.size() - 1))] / out_rms;
+  std::printf("bf16 vs fp32 eps: relative RMS %.4f, worst element %.4f of the output's RMS (row %zu, step %d), "
+              "99.9th percentile %.4f\n", rel, worst_rel, worst_row, a.k[worst_row], p999_rel);
   EXPECT_GT(rel, 0.0);  // it really ran in bf16
   EXPECT_LT(rel, 0.015);
   EXPECT_LT(worst_rel, 0.08);

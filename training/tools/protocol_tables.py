@@ -92,6 +92,14 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                    "same way (training/configs/protocol/"
                                                    "scratch_c128_nonoise_i80lateral3.json, AdamW restarted), "
                                                    "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_i80lateral4", "scratch_c128_nonoise_i80lateral3 (shipped 2026-12-22 until run 16) trained 6,000 "
+                                                   "steps further the same way (training/configs/protocol/"
+                                                   "scratch_c128_nonoise_i80lateral4.json, AdamW restarted), "
+                                                   "validation-selected; not shipped (bf16 outlier row, evaluation.md)"),
+              ("scratch_c128_nonoise_i80lateral5", "scratch_c128_nonoise_i80lateral4 trained 6,000 steps further the "
+                                                   "same way (training/configs/protocol/"
+                                                   "scratch_c128_nonoise_i80lateral5.json, AdamW restarted), "
+                                                   "validation-selected: never saw any test minute of either file"),
               ("soup_12_13", "checkpoint averaging: the element-wise mean of the weights of scratch_c128_nonoise_i80lateral "
                              "and scratch_c128_nonoise_i80lateral2 (training/tools/average_weights.py), no training"),
               ("soup_10_11_12", "checkpoint averaging of the three levers started from scratch_c128_nonoise_continue3: "
