@@ -3,7 +3,8 @@
 # name of their own, reads the test parts once with the new weights, writes the shipped weights
 # and their card, and measures what the docs report of every shipped model (docs/training.md,
 # "How the shipped weights were made"): DDPM-200 and DDIM-20 test ratios, the rotated test,
-# bf16 against fp32 over two noise seeds, the simulated test. The prose in docs/ is edited by
+# the bf16 denoiser check of precision_test (which stops the script if it fails), bf16 against
+# fp32 over two noise seeds, the simulated test. The prose in docs/ is edited by
 # hand from what it prints.
 # usage: training/tools/ship_measurements.sh CANDIDATE.safetensors OLD_PREFIX
 #   OLD_PREFIX names the results of the model shipped until now (e.g. nonoise54k), so that
@@ -32,6 +33,14 @@ ROTATE=1 THREADS=$threads bash scripts/evaluate_protocol.sh "$candidate" "$proto
 step "shipped weights and card"
 /usr/bin/python3 training/tools/finalize_weights.py "$candidate" \
   "$protocol/shipped_i80t-test_ddpm.json" "$protocol/shipped_us101t-test_ddpm.json" "$shipped"
+
+step "bf16 denoiser against fp32 on the new weights (precision_test)"
+# Weights-dependent: run 15's weights failed it on one input, so it gates the rest.
+if ! ./build/tests/precision_test --gtest_filter='PrecisionTest.Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights'; then
+  echo "the bf16 check fails on these weights: not shippable as they are" \
+       "(undo: git checkout model/weights docs/results/protocol, then remove $protocol/${old}_*)" >&2
+  exit 1
+fi
 
 step "bf16 against fp32, two noise seeds (docs/precision.md)"
 mkdir -p build/precision
