@@ -26,7 +26,7 @@ import time
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from equidiff import distributed, sampler, schedule, weights   # noqa: E402
+from equidiff import distributed, provenance, sampler, schedule, weights   # noqa: E402
 from equidiff.augment import augment                            # noqa: E402
 from equidiff.blas_threads import set_blas_threads              # noqa: E402
 from equidiff.config import ModelConfig                         # noqa: E402
@@ -139,9 +139,9 @@ def export_metadata(conf, train, init_meta, steps, wall_minutes, val_rmse, val_s
                                 text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
     except OSError:
         commit = "unknown"
-    return {"training_data": json.dumps({"train": [file_names(p) for p in conf["train"]],
-                                         "mix": conf.get("mix"), "samples": [len(d) for d in train],
-                                         "initialised_from": init_meta.get("training_data")}),
+    record = provenance.training_record([file_names(p) for p in conf["train"]], conf.get("mix"),
+                                        [len(d) for d in train], conf.get("init"), init_meta)
+    return {"training_data": record,
             "training_steps": str(steps),
             "training_wall_minutes": f"{wall_minutes:.1f}",
             "git_commit": commit, "trainer_config": json.dumps(conf),

@@ -7,7 +7,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from equidiff import safetensors_io  # noqa: E402
+from equidiff import provenance, safetensors_io  # noqa: E402
 
 
 def summarise(eval_json):
@@ -26,6 +26,8 @@ def main(src, eval_jsons, out):
     tensors, meta = safetensors_io.load(src)
     summaries = [summarise(e) for e in eval_jsons]
     meta["evaluation_summary"] = json.dumps(summaries[0] if len(summaries) == 1 else summaries)
+    if "training_data" in meta:  # exports of older trainers nest earlier stages as re-encoded text
+        meta["training_data"] = json.dumps(provenance.decoded(meta["training_data"]))
     safetensors_io.save(out, tensors, meta)
     card = {k: (json.loads(v) if v[:1] in "{[" else v) for k, v in meta.items()}
     with open(os.path.splitext(out)[0] + ".json", "w") as f:

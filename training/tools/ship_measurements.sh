@@ -67,19 +67,6 @@ PY
 step "simulated test (scripts/evaluate_sim.sh shipped)"
 if [ -f build/datasets/sim-test.safetensors ]; then
   EVAL_THREADS=$threads bash scripts/evaluate_sim.sh shipped "$shipped"
-  /usr/bin/python3 - <<'PY'
-import json
-d, r = (json.load(open(f"docs/results/{n}.json")) for n in ("sim_test_ddpm", "sim_test_ddpm_rotated"))
-f = lambda v: " | ".join(f"{x:.2f}" for x in v)
-for name, x in (("EquiDiff (shipped)", d), ("EquiDiff (shipped), every scene rotated", r)):
-    e = x["equidiff"]
-    print(f"| {name}, one sample | {f(e['one_sample']['rmse'])} | | | | |")
-    print(f"| {name}, mean of 20 | {f(e['mean_of_samples']['rmse'])} | {e['min_ade']:.2f} | {e['min_fde']:.2f} | "
-          f"{e['miss_rate']:.3f} | {e['nll'][4]:.2f} |")
-print("CV last 0.2 s:", f(d["cv_last_displacement"]["rmse"]))
-print("rotated: largest RMSE difference %.1e m" % max(abs(a - b) for k in ("one_sample", "mean_of_samples")
-      for a, b in zip(d["equidiff"][k]["rmse"], r["equidiff"][k]["rmse"])))
-PY
 else
   echo "build/datasets/sim-test.safetensors is missing (bash scripts/simulate.sh): simulated test skipped" >&2
 fi
