@@ -33,7 +33,7 @@ from equidiff.config import ModelConfig                         # noqa: E402
 from equidiff.dataset import residual_rms                       # noqa: E402
 from equidiff.model import EquiDiff                             # noqa: E402
 from equidiff.streaming import MappedSceneDataset, open_training_set, step_loader   # noqa: E402
-from equidiff.loss import noise_loss                             # noqa: E402
+from equidiff.loss import early_step_weights, noise_loss         # noqa: E402
 
 
 def log(out, msg):
@@ -58,11 +58,11 @@ class NoisePredictor(torch.nn.Module):
         return m.denoise(xk, k, m.select(ctx, rows))
 
 
-def diffusion_loss(net, model, batch, abar, gen, rt, cross_weight=1.0):
+def diffusion_loss(net, model, batch, abar, gen, rt, cross_weight=1.0, step_weights=None):
     """Noise-prediction loss on this rank's shard of the global batch. k and eps are drawn for the
     whole global batch on every rank (the same draws as one process), then sharded; the loss is
     the mean over the shard, so with equal shards the averaged gradient is the global mean's.
-    cross_weight scales the cross-track part of the error (equidiff/loss.py)."""
+    cross_weight scales the cross-track part of the error, step_weights each future step's (equidiff/loss.py)."""
     target, nbr_pos, nbr_len, future = batch
     b = target.shape[0]
     k = torch.randint(0, len(abar), (b,), generator=gen)
@@ -75,7 +75,7 @@ def diffusion_loss(net, model, batch, abar, gen, rt, cross_weight=1.0):
     xk = a.sqrt() * x0 + (1 - a).sqrt() * eps
     with rt.autocast():
         eps_hat = net(target, nbr_pos, nbr_len, xk, k)
-    return noise_loss(eps, eps_hat.float(), target, cross_weight)
+    return noise_loss(eps, eps_hat.float(), target, cross_weight, step_weights)
 
 
 HORIZONS = (4, 9, 14, 19, 24)   # future indices of 1..5 s
@@ -203,6 +203,7 @@ def main():
         raise SystemExit(f"cross_track_loss_weight has {len(cross_weights)} entries for {len(train)} training sets")
     model, init_meta = build_model(conf, train)
     mcfg = model.cfg
+    step_weights = early_step_weights(mcfg.future_len, *conf["early_loss_weight"]) if conf.get("early_loss_weight") else None
     init_steps = int(init_meta.get("training_steps", 0))
     init_wall = float(init_meta.get("training_wall_minutes", 0.0))
     model.to(rt.device)
@@ -261,7 +262,7 @@ def main():
             batch = ds.batch(idx)
         model.train()
         batch = augment(batch, gen, conf.get("mirror_prob", 0.0), conf.get("history_noise_m", 0.0))
-        loss = diffusion_loss(net, model, batch, abar, gen, rt, cross_weights[int(which)])
+        loss = diffusion_loss(net, model, batch, abar, gen, rt, cross_weights[int(which)], step_weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), conf["clip"])

@@ -56,3 +56,28 @@ def test_the_split_turns_with_the_scene():
     u, moving = heading(target @ r)
     assert bool(moving.all())
     assert torch.allclose(u[0], torch.tensor([math.cos(0.3 + a), math.sin(0.3 + a)], dtype=torch.float64))
+
+
+def test_early_step_weights_have_mean_one_and_favour_the_first_steps():
+    from equidiff.loss import early_step_weights
+    w = early_step_weights(25, 10, 4.0)
+    assert math.isclose(w.mean().item(), 1.0, rel_tol=1e-12)
+    assert torch.allclose(w[:10] / w[10:].mean(), torch.full((10,), 4.0, dtype=torch.float64))
+
+
+def test_step_weights_scale_each_steps_error():
+    g = torch.Generator().manual_seed(1)
+    eps, eps_hat = torch.randn(5, 25, 2, generator=g), torch.randn(5, 25, 2, generator=g)
+    target = history(5, 0.3)
+    ones = torch.ones(25)
+    assert torch.allclose(noise_loss(eps, eps_hat, target, 1.0, ones), (eps - eps_hat).pow(2).mean())
+    assert torch.allclose(noise_loss(eps, eps_hat, target, 0.5, ones), noise_loss(eps, eps_hat, target, 0.5))
+    only_first = torch.zeros(25)
+    only_first[0] = 25.0
+    expected = (eps - eps_hat)[:, 0].pow(2).sum(-1).mean() * 25.0 / 25 / 2
+    assert torch.allclose(noise_loss(eps, eps_hat, target, 1.0, only_first), expected)
+    # An error only in the last steps costs nothing when those steps have weight 0.
+    late_error = eps.clone()
+    late_error[:, 10:] += 1.0
+    first_ten = torch.cat([torch.ones(10), torch.zeros(15)])
+    assert noise_loss(eps, late_error, target, 0.5, first_ten).item() == 0.0

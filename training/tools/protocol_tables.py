@@ -100,6 +100,15 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                    "same way (training/configs/protocol/"
                                                    "scratch_c128_nonoise_i80lateral5.json, AdamW restarted), "
                                                    "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_i80lateral6", "scratch_c128_nonoise_i80lateral5 trained 12,000 steps further "
+                                                   "the same way (training/configs/protocol/"
+                                                   "scratch_c128_nonoise_i80lateral6.json, AdamW restarted), "
+                                                   "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_early", "scratch_c128_nonoise_i80lateral5 trained 6,000 steps further with the "
+                                             "first 2 s of the future weighted 4 to 1 in the loss (early_loss_weight "
+                                             "[10, 4]; training/configs/protocol/scratch_c128_nonoise_early.json, the "
+                                             "seed and batches of scratch_c128_nonoise_i80lateral6), validation-"
+                                             "selected: never saw any test minute of either file"),
               ("soup_12_13", "checkpoint averaging: the element-wise mean of the weights of scratch_c128_nonoise_i80lateral "
                              "and scratch_c128_nonoise_i80lateral2 (training/tools/average_weights.py), no training"),
               ("soup_10_11_12", "checkpoint averaging of the three levers started from scratch_c128_nonoise_continue3: "
