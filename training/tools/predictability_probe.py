@@ -11,8 +11,10 @@ Everything is expressed in the target's heading frame (x along its mean velocity
   mlp_own_nbrs          MLP on the target's offsets + the nearest K neighbours (relative position
                         now and last-1 s mean velocity, in the heading frame, nearest first)
 
-usage: /usr/bin/python3 training/tools/predictability_probe.py --train D --val D --test D \
-           [--scenes 1000] [--steps 4000] [--json out.json]
+usage: /usr/bin/python3 training/tools/predictability_probe.py --train D [D ...] --val D [D ...] --test D \
+           [--scenes 1000] [--steps 4000] [--ridge_only] [--json out.json]
+Several --train (and --val) files are pooled, as the trainer mixes sources: a linear fit to two
+sites whose histories differ in character can be worse on each than a fit to either alone.
 """
 import argparse
 import json
@@ -118,39 +120,56 @@ def mlp(x, y, steps, seed, label, val=None):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--train", required=True)
-    ap.add_argument("--val", required=True, help="for early stopping and the ridge penalty")
+    ap.add_argument("--train", required=True, nargs="+", help="one or more train parts, pooled")
+    ap.add_argument("--val", required=True, nargs="+", help="for early stopping and the ridge penalty")
     ap.add_argument("--test", required=True)
     ap.add_argument("--scenes", type=int, default=1000, help="evenly spread test scenes, as equidiff_eval picks them")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ridge_only", action="store_true", help="CV and ridge rows only (no MLPs)")
     ap.add_argument("--json", default="")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    tr, va, te = SceneDataset(a.train), SceneDataset(a.val), SceneDataset(a.test)
-    tr_idx = torch.arange(len(tr))
-    va_idx = torch.arange(0, len(va), max(1, len(va) // 4000))
+    te = SceneDataset(a.test)
     n = min(a.scenes, len(te))
     te_idx = torch.tensor([i * len(te) // n for i in range(n)])
-    own_tr, nb_tr, y_tr, _ = features(tr, tr_idx)
     own_te, nb_te, y_te, _ = features(te, te_idx)
-    own_va, nb_va, y_va, _ = features(va, va_idx)
     # Regressors predict the residual over CV (last displacement), so "learn nothing" means CV.
-    cv_tr, cv_va, cv_te = cv(tr, tr_idx, 1), cv(va, va_idx, 1), cv(te, te_idx, 1)
+    own_tr, nb_tr, y_tr, cv_tr = pooled(a.train, lambda d: torch.arange(len(d)))
+    own_va, nb_va, y_va, cv_va = pooled(a.val, lambda d: torch.arange(0, len(d), max(1, len(d) // 4000)))
+    cv_te = cv(te, te_idx, 1)
     r_tr, r_va = y_tr - cv_tr, y_va - cv_va
     rows = {"cv_last": rmse_rows(cv_te, y_te), "cv_mean_1s": rmse_rows(cv(te, te_idx, 5), y_te)}
     lam = min((1e-4, 1e-3, 1e-2, 1e-1), key=lambda l: (ridge(own_tr, r_tr, l)(own_va) - r_va).pow(2).mean())
     rows["ridge_own"] = rmse_rows(cv_te + ridge(own_tr, r_tr, lam)(own_te), y_te)
+    if a.ridge_only:
+        return write(a, rows, n, len(own_tr))
     rows["mlp_own"] = rmse_rows(cv_te + mlp(own_tr, r_tr, a.steps, a.seed, "mlp_own", (own_va, r_va))(own_te), y_te)
     both_tr, both_va, both_te = (torch.cat(p, 1) for p in ((own_tr, nb_tr), (own_va, nb_va), (own_te, nb_te)))
     fit = mlp(both_tr, r_tr, a.steps, a.seed, "mlp_own_nbrs", (both_va, r_va))
     rows["mlp_own_nbrs"] = rmse_rows(cv_te + fit(both_te), y_te)
     # The same MLP scored on train scenes: a small gap means the limit is information, not over-fitting.
-    m = min(n, len(tr))
-    sub = torch.tensor([i * len(tr) // m for i in range(m)])
+    m = min(n, len(own_tr))
+    sub = torch.tensor([i * len(own_tr) // m for i in range(m)])
     rows["mlp_own_nbrs_on_train"] = rmse_rows(cv_tr[sub] + fit(both_tr[sub]), y_tr[sub])
-    out = {"train": os.path.basename(a.train), "test": os.path.basename(a.test), "scenes": n,
-           "train_samples": len(tr), "steps": a.steps, "neighbours_used": K_NEIGHBOURS,
+    write(a, rows, n, len(own_tr))
+
+
+def pooled(paths, pick):
+    """Features, truth and CV of every chosen sample of the files, concatenated."""
+    parts = []
+    for p in paths:
+        d = SceneDataset(p)
+        idx = pick(d)
+        own, nb, y, _ = features(d, idx)
+        parts.append((own, nb, y, cv(d, idx, 1)))
+    return tuple(torch.cat(x) for x in zip(*parts))
+
+
+def write(a, rows, n, train_samples):
+    names = [os.path.basename(p) for p in a.train]
+    out = {"train": names[0] if len(names) == 1 else " + ".join(names), "test": os.path.basename(a.test),
+           "scenes": n, "train_samples": train_samples, "steps": a.steps, "neighbours_used": K_NEIGHBOURS,
            "rmse_1_to_5s": rows}
     print("| predictor | 1 s | 2 s | 3 s | 4 s | 5 s |\n|---|---|---|---|---|---|")
     for k, v in rows.items():
