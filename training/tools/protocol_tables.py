@@ -104,6 +104,10 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                    "the same way (training/configs/protocol/"
                                                    "scratch_c128_nonoise_i80lateral6.json, AdamW restarted), "
                                                    "validation-selected: never saw any test minute of either file"),
+              ("scratch_c128_nonoise_i80lateral7", "scratch_c128_nonoise_i80lateral6 trained further the same way "
+                                                   "(training/configs/protocol/scratch_c128_nonoise_i80lateral7.json, "
+                                                   "stopped at step 4,000 of 9,000, best at 500; AdamW restarted), "
+                                                   "validation-selected: never saw any test minute of either file"),
               ("scratch_c128_nonoise_early", "scratch_c128_nonoise_i80lateral5 trained 6,000 steps further with the "
                                              "first 2 s of the future weighted 4 to 1 in the loss (early_loss_weight "
                                              "[10, 4]; training/configs/protocol/scratch_c128_nonoise_early.json, the "
