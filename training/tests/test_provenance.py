@@ -27,6 +27,14 @@ def chain(record):
     return out
 
 
+def chain_of_legacy(record):
+    """-> the records of every stage of an old-style record (each nested directly), newest first."""
+    out = [record]
+    while isinstance(out[-1].get("initialised_from"), dict):
+        out.append(out[-1]["initialised_from"])
+    return out
+
+
 def test_twenty_fine_tunes_grow_the_record_linearly(tmp_path):
     path = export(tmp_path / "w0.safetensors")
     sizes = []
@@ -51,12 +59,6 @@ def test_records_nested_as_text_decode_to_objects():
     assert [s["train"] for s in stages] == [["z"], ["y"], ["x"]]
     assert provenance.decoded("none: random weights") == "none: random weights"
 
-
-def chain_of_legacy(record):
-    out = [record]
-    while isinstance(out[-1].get("initialised_from"), dict):
-        out.append(out[-1]["initialised_from"])
-    return out
 
 
 def test_the_shipped_record_is_nested_objects_of_modest_size():

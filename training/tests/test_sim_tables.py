@@ -1,6 +1,7 @@
 """The simulated test's tables (tools/sim_tables.py): the shipped model's rows in
 docs/results/sim_test.md are the ones its evaluation JSON gives, so a shipped model cannot leave
 the page stale."""
+import json
 import os
 
 from tools import sim_tables
@@ -9,7 +10,6 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "
 
 
 def load(name):
-    import json
     with open(os.path.join(RESULTS, name + ".json")) as f:
         return json.load(f)
 
