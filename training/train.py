@@ -133,15 +133,13 @@ def file_names(entry):
     return [os.path.basename(p) for p in entry] if isinstance(entry, list) else os.path.basename(entry)
 
 
-def export_metadata(conf, train, init_meta, steps, wall_minutes, val_rmse, val_score):
+def export_metadata(conf, training_data, steps, wall_minutes, val_rmse, val_score):
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
     except OSError:
         commit = "unknown"
-    record = provenance.training_record([file_names(p) for p in conf["train"]], conf.get("mix"),
-                                        [len(d) for d in train], conf.get("init"), init_meta)
-    return {"training_data": record,
+    return {"training_data": training_data,
             "training_steps": str(steps),
             "training_wall_minutes": f"{wall_minutes:.1f}",
             "git_commit": commit, "trainer_config": json.dumps(conf),
@@ -236,8 +234,12 @@ def main():
             log(args.out, f"val {os.path.basename(path)} CV (last 0.2 s) RMSE@1..5s " + " ".join(f"{r:.2f}" for r in cv))
     net = distributed.wrap(NoisePredictor(model), rt)
 
+    # What the run trains on is fixed: its record (which hashes the init file) is made once.
+    training_data = provenance.training_record([file_names(p) for p in conf["train"]], conf.get("mix"),
+                                               [len(d) for d in train], conf.get("init"), init_meta)
+
     def metadata(rmse, score):   # the export's metadata at the current step and wall time
-        return export_metadata(conf, train, init_meta, init_steps + step, init_wall + wall / 60, rmse, score)
+        return export_metadata(conf, training_data, init_steps + step, init_wall + wall / 60, rmse, score)
 
     total, bs = conf["steps"], conf["batch"]
     rt.shard(bs)   # fail now, not at the first step, when the batch does not split evenly

@@ -3,16 +3,17 @@ object (docs/model.md#weights-file).
 
 A fine-tune nests the record of the weights it started from as an object, never as a JSON string
 inside a JSON string: a string re-encoded at every stage doubles its backslashes each time, and
-sixteen stages grew the shipped record from 14.5 KB to 215 KB. `decoded` turns records written
-that way back into nested objects, so old files can be re-finalized."""
+fourteen stages grew the shipped record to 215 KB. `decoded` turns records written that way into
+the same shape as new ones (their stages' file, hash and steps unknown: null), so old files can be
+re-finalized and every record is walked the same way."""
 import hashlib
 import json
 import os
 
 
 def decoded(record):
-    """A training_data record (object, or JSON text, possibly nested as text) -> nested objects.
-    Text that is not JSON (e.g. "none: random weights") is kept as it is."""
+    """A training_data record (object, or JSON text, possibly nested as text) -> nested objects, each
+    earlier stage under initialised_from.training_data. Text that is not JSON is kept as it is."""
     if isinstance(record, str):
         try:
             record = json.loads(record)
@@ -21,10 +22,10 @@ def decoded(record):
     if isinstance(record, dict):
         record = dict(record)
         inner = record.get("initialised_from")
-        if isinstance(inner, dict) and "training_data" in inner:
+        if inner is not None and not (isinstance(inner, dict) and "training_data" in inner):
+            inner = {"file": None, "sha256": None, "training_steps": None, "training_data": inner}   # old shape
+        if inner is not None:
             inner = dict(inner, training_data=decoded(inner["training_data"]))
-        elif inner is not None:
-            inner = decoded(inner)
         record["initialised_from"] = inner
     return record
 

@@ -1,6 +1,6 @@
 """The training_data record (equidiff/provenance.py): each stage nests the one before as an object, so
 the record grows by one stage's size per fine-tune, and records written by older trainers (nested as
-re-encoded JSON text) decode to the same shape."""
+re-encoded JSON text) decode to the same shape, walked the same way."""
 import json
 import os
 
@@ -27,14 +27,6 @@ def chain(record):
     return out
 
 
-def chain_of_legacy(record):
-    """-> the records of every stage of an old-style record (each nested directly), newest first."""
-    out = [record]
-    while isinstance(out[-1].get("initialised_from"), dict):
-        out.append(out[-1]["initialised_from"])
-    return out
-
-
 def test_twenty_fine_tunes_grow_the_record_linearly(tmp_path):
     path = export(tmp_path / "w0.safetensors")
     sizes = []
@@ -55,10 +47,10 @@ def test_records_nested_as_text_decode_to_objects():
     inner = json.dumps({"train": ["x"], "initialised_from": None})
     middle = json.dumps({"train": ["y"], "initialised_from": inner})
     outer = json.dumps({"train": ["z"], "initialised_from": middle})
-    stages = chain_of_legacy(provenance.decoded(outer))
+    stages = chain(provenance.decoded(outer))
     assert [s["train"] for s in stages] == [["z"], ["y"], ["x"]]
+    assert provenance.decoded(outer)["initialised_from"]["sha256"] is None   # unknown for old stages
     assert provenance.decoded("none: random weights") == "none: random weights"
-
 
 
 def test_the_shipped_record_is_nested_objects_of_modest_size():
@@ -66,4 +58,4 @@ def test_the_shipped_record_is_nested_objects_of_modest_size():
     assert "\\\\" not in record_text, "an earlier stage is nested as re-encoded text"
     assert len(record_text) < 20_000, len(record_text)
     record = json.loads(record_text)
-    assert record["train"] and isinstance(record["initialised_from"], dict)
+    assert record["train"] and len(chain(record)) >= 16   # one record per resumed stage of its lineage

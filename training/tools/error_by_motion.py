@@ -18,14 +18,13 @@ HORIZONS = (4, 9, 14)   # 1, 2, 3 s
 
 
 def ridge_errors(name, test_idx):
-    """-> per-scene squared error (n, 3) of the ridge fit at 1-3 s."""
-    tr, va, te = (SceneDataset(f"build/datasets/{name}-{s}.safetensors") for s in ("train", "val", "test"))
-    tr_idx, va_idx = torch.arange(len(tr)), torch.arange(0, len(va), max(1, len(va) // 4000))
-    (own_tr, _, y_tr, _), (own_va, _, y_va, _), (own_te, _, y_te, _) = (
-        probe.features(d, i) for d, i in ((tr, tr_idx), (va, va_idx), (te, test_idx)))
-    r_tr, r_va = y_tr - probe.cv(tr, tr_idx, 1), y_va - probe.cv(va, va_idx, 1)
-    lam = min((1e-4, 1e-3, 1e-2, 1e-1), key=lambda l: (probe.ridge(own_tr, r_tr, l)(own_va) - r_va).pow(2).mean())
-    pred = probe.cv(te, test_idx, 1) + probe.ridge(own_tr, r_tr, lam)(own_te)
+    """-> per-scene squared error (n, 3) of the probe's ridge fit at 1-3 s, and the test set."""
+    part = lambda s: f"build/datasets/{name}-{s}.safetensors"   # noqa: E731
+    own_tr, _, y_tr, cv_tr = probe.pooled([part("train")], lambda d: torch.arange(len(d)))
+    own_va, _, y_va, cv_va = probe.pooled([part("val")], probe.val_pick)
+    te = SceneDataset(part("test"))
+    own_te, _, y_te, _ = probe.features(te, test_idx)
+    pred = probe.cv(te, test_idx, 1) + probe.fit_ridge(own_tr, y_tr - cv_tr, own_va, y_va - cv_va)(own_te)
     err = (pred.reshape(-1, 25, 2) - y_te.reshape(-1, 25, 2)).pow(2).sum(-1)
     return err[:, list(HORIZONS)], te
 

@@ -136,12 +136,11 @@ def main():
     own_te, nb_te, y_te, _ = features(te, te_idx)
     # Regressors predict the residual over CV (last displacement), so "learn nothing" means CV.
     own_tr, nb_tr, y_tr, cv_tr = pooled(a.train, lambda d: torch.arange(len(d)))
-    own_va, nb_va, y_va, cv_va = pooled(a.val, lambda d: torch.arange(0, len(d), max(1, len(d) // 4000)))
+    own_va, nb_va, y_va, cv_va = pooled(a.val, val_pick)
     cv_te = cv(te, te_idx, 1)
     r_tr, r_va = y_tr - cv_tr, y_va - cv_va
     rows = {"cv_last": rmse_rows(cv_te, y_te), "cv_mean_1s": rmse_rows(cv(te, te_idx, 5), y_te)}
-    lam = min((1e-4, 1e-3, 1e-2, 1e-1), key=lambda l: (ridge(own_tr, r_tr, l)(own_va) - r_va).pow(2).mean())
-    rows["ridge_own"] = rmse_rows(cv_te + ridge(own_tr, r_tr, lam)(own_te), y_te)
+    rows["ridge_own"] = rmse_rows(cv_te + fit_ridge(own_tr, r_tr, own_va, r_va)(own_te), y_te)
     if a.ridge_only:
         return write(a, rows, n, len(own_tr))
     rows["mlp_own"] = rmse_rows(cv_te + mlp(own_tr, r_tr, a.steps, a.seed, "mlp_own", (own_va, r_va))(own_te), y_te)
@@ -153,6 +152,17 @@ def main():
     sub = torch.tensor([i * len(own_tr) // m for i in range(m)])
     rows["mlp_own_nbrs_on_train"] = rmse_rows(cv_tr[sub] + fit(both_tr[sub]), y_tr[sub])
     write(a, rows, n, len(own_tr))
+
+
+def val_pick(d):
+    """The validation samples used for early stopping and the ridge penalty: at most ~4000, spread."""
+    return torch.arange(0, len(d), max(1, len(d) // 4000))
+
+
+def fit_ridge(x_tr, r_tr, x_va, r_va):
+    """Ridge of the residual over CV, its penalty chosen on the validation samples."""
+    lam = min((1e-4, 1e-3, 1e-2, 1e-1), key=lambda l: (ridge(x_tr, r_tr, l)(x_va) - r_va).pow(2).mean())
+    return ridge(x_tr, r_tr, lam)
 
 
 def pooled(paths, pick):
