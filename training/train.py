@@ -1,5 +1,5 @@
 """EquiDiff trainer: Adam (AdamW with "weight_decay"), EMA with warm-up (exported), gradient
-clipping, deterministic seeds, checkpoint + resume, progress log, augmentation ("mirror_prob",
+clipping, a constant or cosine-decayed rate ("lr_final"), deterministic seeds, checkpoint + resume, progress log, augmentation ("mirror_prob",
 "history_noise_m": equidiff/augment.py), periodic validation of the EMA model on one or more
 validation files (DDIM RMSE and its ratio to constant velocity), and early stopping by export:
 best.safetensors is the EMA model with the lowest mean ratio to CV over every validation file and
@@ -28,6 +28,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from equidiff import distributed, provenance, sampler, schedule, weights   # noqa: E402
 from equidiff.augment import augment                            # noqa: E402
+from equidiff.lr_schedule import learning_rate, set_learning_rate   # noqa: E402
 from equidiff.blas_threads import set_blas_threads              # noqa: E402
 from equidiff.config import ModelConfig                         # noqa: E402
 from equidiff.dataset import residual_rms                       # noqa: E402
@@ -265,6 +266,7 @@ def main():
         model.train()
         batch = augment(batch, gen, conf.get("mirror_prob", 0.0), conf.get("history_noise_m", 0.0))
         loss = diffusion_loss(net, model, batch, abar, gen, rt, cross_weights[int(which)], step_weights)
+        set_learning_rate(opt, learning_rate(step, total, conf["lr"], conf.get("lr_final")))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), conf["clip"])

@@ -1,0 +1,55 @@
+"""How the sampler trades the mean's accuracy against calibration, on validation data only.
+
+Fewer DDIM steps pull the samples towards their mean: the mean of 20 gets a little closer to the truth while
+the spread shrinks below what the errors need, so the NLL rises and more truths fall outside the samples'
+range. This table puts both sides of that trade next to each other for one weights file
+(scripts/sampler_sweep.sh writes the evaluator JSON it reads).
+
+usage: sampler_table.py PREFIX SAMPLER...   reads PREFIX_<set>-val_<sampler>.json for set in us101t, i80t
+"""
+import json
+import sys
+
+SETS = (("us101t", "US-101"), ("i80t", "I-80"))
+CALIBRATED_OUTSIDE = 2 / 21   # the chance that a truth falls outside 20 exchangeable samples' range
+
+
+def load(prefix, sampler):
+    out = {}
+    for key, _ in SETS:
+        with open(f"{prefix}_{key}-val_{sampler}.json") as f:
+            out[key] = json.load(f)
+    return out
+
+
+def val_score(results):
+    """The selection rule's score (tools/select_model.py): the mean ratio to CV over 1..5 s and both files."""
+    return sum(sum(r[0] for r in results[k]["protocol"]["rmse_ratio_to_cv"]) / 5 for k, _ in SETS) / len(SETS)
+
+
+def row(sampler, results):
+    cells = [results["us101t"]["sampler"], f"{val_score(results):.3f}"]
+    for key, _ in SETS:
+        ev = results[key]
+        ratio = ev["protocol"]["rmse_ratio_to_cv"]
+        cal = ev["protocol"]["calibration"]
+        cells += [f"{ratio[0][0]:.3f}", f"{ratio[4][0]:.3f}", f"{ev['equidiff']['min_fde']:.2f}",
+                  f"{cal['nll_along']['mean'][4]:.2f}", f"{cal['outside_range_along'][4]:.2f}"]
+    return "| " + " | ".join(cells) + " |"
+
+
+def table(prefix, samplers):
+    head = ["sampler", "val score"]
+    for _, name in SETS:
+        head += [f"{name} 1 s", f"{name} 5 s", f"{name} minFDE_20 m", f"{name} NLL along 5 s",
+                 f"{name} outside range along 5 s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    lines += [row(s, load(prefix, s)) for s in samplers]
+    return lines + ["", f"Ratios: RMSE of the mean of 20 over CV's. Outside range: the share of truths beyond the "
+                        f"20 samples' range along the heading ({CALIBRATED_OUTSIDE:.3f} if calibrated)."]
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 3:
+        raise SystemExit(__doc__)
+    print("\n".join(table(sys.argv[1], sys.argv[2:])))
