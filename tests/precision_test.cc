@@ -214,6 +214,11 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
 // the 99.9th percentile, to tell one outlying row from a spread-out error: run 15's weights (not
 // shipped for this reason) cross the bound at 10.1 % in row 58 (step 31), with the 99.9th
 // percentile at 2.5 % against 1.7-2.2 % for the weights before; row 58 was run 9's worst too.
+// The worst element also prints per range of steps: on run 18's weights it is 6.9 % at steps 0-9,
+// 3.4 % at 10-49 and 1.5 % at 50-199. At a small step the network must recover the noise from an
+// input that is nearly the clean future (eps = (x_k - sqrt(abar) x_0) / sqrt(1 - abar), with
+// sqrt(1 - abar) = 0.04 at step 3), so small input errors are amplified there, and these rows' N(0, 1)
+// inputs are far from the smooth futures the sampler feeds at those steps.
 TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   REQUIRE_BF16();
   auto fp32 = LoadShipped(Precision::kFp32);
@@ -225,6 +230,7 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   RunDenoiser(*fp32, a, 400);
   RunDenoiser(*bf16, b, 400);
   double diff2 = 0, ref2 = 0, worst = 0;
+  double worst_by_step[3] = {0, 0, 0};  // steps 0-9, 10-49, 50-199
   size_t worst_row = 0;
   std::vector<double> abs_diffs;
   for (size_t i = 0; i < a.eps.size(); ++i)
@@ -233,6 +239,8 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
       diff2 += d * d;
       ref2 += a.eps[i][t] * a.eps[i][t];
       if (std::abs(d) > worst) worst = std::abs(d), worst_row = i;
+      double& bucket = worst_by_step[a.k[i] < 10 ? 0 : a.k[i] < 50 ? 1 : 2];
+      bucket = std::max(bucket, std::abs(d));
       abs_diffs.push_back(std::abs(d));
     }
   const double out_rms = std::sqrt(ref2 / abs_diffs.size());
@@ -241,7 +249,9 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   std::sort(abs_diffs.begin(), abs_diffs.end());
   const double p999_rel = abs_diffs[static_cast<size_t>(0.999 * (abs_diffs.size() - 1))] / out_rms;
   std::printf("bf16 vs fp32 eps: relative RMS %.4f, worst element %.4f of the output's RMS (row %zu, step %d), "
-              "99.9th percentile %.4f\n", rel, worst_rel, worst_row, a.k[worst_row], p999_rel);
+              "99.9th percentile %.4f; worst at steps 0-9 / 10-49 / 50-199: %.4f / %.4f / %.4f\n", rel, worst_rel,
+              worst_row, a.k[worst_row], p999_rel, worst_by_step[0] / out_rms, worst_by_step[1] / out_rms,
+              worst_by_step[2] / out_rms);
   EXPECT_GT(rel, 0.0);  // it really ran in bf16
   EXPECT_LT(rel, 0.015);
   EXPECT_LT(worst_rel, 0.08);
