@@ -1,8 +1,8 @@
-"""The sampler table (tools/sampler_table.py): its score is the selection rule's, and each row reads the
-right horizon, set and calibration field of the evaluator's JSON."""
+"""The sampler table (tools/sampler_table.py): each row reads the right horizon, set and calibration field of
+the evaluator's JSON, and its score is the selection rule's (tools/select_model.score)."""
 import json
 
-from tools import sampler_table, select_model
+from tools import sampler_table
 
 
 def fake_result(sampler, base, nll, outside):
@@ -17,13 +17,6 @@ def write(tmp_path, sampler, per_set):
     for key, result in per_set.items():
         with open(tmp_path / f"w_{key}-val_{sampler}.json", "w") as f:
             json.dump(result, f)
-
-
-def test_score_is_the_selection_rules(tmp_path):
-    results = {"us101t": fake_result("ddim-5", 0.9, 3.5, 0.2), "i80t": fake_result("ddim-5", 0.6, 3.0, 0.1)}
-    expected = select_model.score(results)
-    assert sampler_table.val_score(results) == expected
-    assert abs(expected - (0.92 + 0.62) / 2) < 1e-12
 
 
 def test_rows_read_the_first_and_last_horizon_of_each_set(tmp_path):

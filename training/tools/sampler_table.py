@@ -7,29 +7,24 @@ range. This table puts both sides of that trade next to each other for one weigh
 
 usage: sampler_table.py PREFIX SAMPLER...   reads PREFIX_<set>-val_<sampler>.json for set in us101t, i80t
 """
-import json
+import os
 import sys
 
-SETS = (("us101t", "US-101"), ("i80t", "I-80"))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from tools import select_model                         # noqa: E402
+
+NAMES = {"us101t": "US-101", "i80t": "I-80"}   # the selection rule's validation sets, as the table names them
 CALIBRATED_OUTSIDE = 2 / 21   # the chance that a truth falls outside 20 exchangeable samples' range
 
 
 def load(prefix, sampler):
-    out = {}
-    for key, _ in SETS:
-        with open(f"{prefix}_{key}-val_{sampler}.json") as f:
-            out[key] = json.load(f)
-    return out
+    """Both validation results of one weights file and sampler, as the selection rule reads them."""
+    return select_model.load_validation(os.path.dirname(prefix), os.path.basename(prefix), sampler)
 
 
-def val_score(results):
-    """The selection rule's score (tools/select_model.py): the mean ratio to CV over 1..5 s and both files."""
-    return sum(sum(r[0] for r in results[k]["protocol"]["rmse_ratio_to_cv"]) / 5 for k, _ in SETS) / len(SETS)
-
-
-def row(sampler, results):
-    cells = [results["us101t"]["sampler"], f"{val_score(results):.3f}"]
-    for key, _ in SETS:
+def row(results):
+    cells = [results["us101t"]["sampler"], f"{select_model.score(results):.3f}"]
+    for key in select_model.SETS:
         ev = results[key]
         ratio = ev["protocol"]["rmse_ratio_to_cv"]
         cal = ev["protocol"]["calibration"]
@@ -40,11 +35,11 @@ def row(sampler, results):
 
 def table(prefix, samplers):
     head = ["sampler", "val score"]
-    for _, name in SETS:
+    for name in (NAMES[k] for k in select_model.SETS):
         head += [f"{name} 1 s", f"{name} 5 s", f"{name} minFDE_20 m", f"{name} NLL along 5 s",
                  f"{name} outside range along 5 s"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    lines += [row(s, load(prefix, s)) for s in samplers]
+    lines += [row(load(prefix, s)) for s in samplers]
     return lines + ["", f"Ratios: RMSE of the mean of 20 over CV's. Outside range: the share of truths beyond the "
                         f"20 samples' range along the heading ({CALIBRATED_OUTSIDE:.3f} if calibrated)."]
 
