@@ -1,6 +1,7 @@
 """EquiDiff trainer: Adam (AdamW with "weight_decay"), EMA with warm-up (exported), gradient
-clipping, a constant or cosine-decayed rate ("lr_final"), deterministic seeds, checkpoint + resume, progress log, augmentation ("mirror_prob",
-"history_noise_m": equidiff/augment.py), periodic validation of the EMA model on one or more
+clipping, a constant or cosine-decayed rate ("lr_final": equidiff/lr_schedule.py), deterministic
+seeds, checkpoint + resume, progress log, augmentation ("mirror_prob", "history_noise_m":
+equidiff/augment.py), periodic validation of the EMA model on one or more
 validation files (DDIM RMSE and its ratio to constant velocity), and early stopping by export:
 best.safetensors is the EMA model with the lowest mean ratio to CV over every validation file and
 horizon (selection on validation data only; docs/training.md).
@@ -28,13 +29,13 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from equidiff import distributed, provenance, sampler, schedule, weights   # noqa: E402
 from equidiff.augment import augment                            # noqa: E402
-from equidiff.lr_schedule import learning_rate, set_learning_rate   # noqa: E402
 from equidiff.blas_threads import set_blas_threads              # noqa: E402
 from equidiff.config import ModelConfig                         # noqa: E402
 from equidiff.dataset import residual_rms                       # noqa: E402
 from equidiff.model import EquiDiff                             # noqa: E402
 from equidiff.streaming import MappedSceneDataset, open_training_set, step_loader   # noqa: E402
 from equidiff.loss import early_step_weights, noise_loss         # noqa: E402
+from equidiff.lr_schedule import learning_rate, set_learning_rate   # noqa: E402
 
 
 def log(out, msg):

@@ -3,7 +3,9 @@
 The protocol's runs trained at a constant rate and their validation plateaued (docs/training.md, run 18).
 Annealing the rate at the end of training is the usual way to settle into the basin a constant rate only
 circles; the EMA already averages over about 1/(1 - ema) steps, so the gain is not guaranteed and is measured.
-The rate depends on the step alone, so a resumed run continues the same schedule.
+The rate depends on the step alone, so a resumed run continues the same schedule with nothing more in its
+checkpoint; torch's CosineAnnealingLR computes the same curve but keeps a counter that would have to be saved
+and restored beside the optimiser.
 """
 import math
 

@@ -23,7 +23,7 @@ def load(prefix, sampler):
 
 
 def row(results):
-    cells = [results["us101t"]["sampler"], f"{select_model.score(results):.3f}"]
+    cells = [results[select_model.SETS[0]]["sampler"], f"{select_model.score(results):.3f}"]
     for key in select_model.SETS:
         ev = results[key]
         ratio = ev["protocol"]["rmse_ratio_to_cv"]
