@@ -400,5 +400,42 @@ TEST_F(SchedulerTest, WithTheIdlePolicyComputeStepAndEncodingThreadsRunUnderSche
   EXPECT_EQ(ThreadsUnderIdlePolicy(), before) << "the threads are gone with the scheduler";
 }
 
+// Every thread's time slice in microseconds (the "se.slice" line of /proc/self/task/*/sched,
+// in nanoseconds there); empty on a kernel that does not report one.
+std::vector<long> ThreadSlicesMicros() {
+  std::vector<long> out;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+    std::ifstream f(task.path() / "sched");
+    for (std::string line; std::getline(f, line);)
+      if (line.rfind("se.slice", 0) == 0) out.push_back(std::stol(line.substr(line.find(':') + 1)) / 1000);
+  }
+  return out;
+}
+
+// The server's main thread asks for a short slice that gRPC's threads inherit (main.cc); the
+// compute thread, its step helper and the encoding thread go back to the kernel's default, so
+// that a gRPC thread that wakes preempts them. Here the test thread stands in for main.
+TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsLeaveTheShortSliceOfTheThreadThatMadeThem) {
+  const int kernel_default = ThisThreadSliceMicros();
+  ASSERT_TRUE(RequestThisThreadSlice(150).ok());
+  if (ThisThreadSliceMicros() != 150) {
+    ASSERT_TRUE(RequestThisThreadSlice(0).ok());
+    GTEST_SKIP() << "this kernel has no per-thread slices (EEVDF custom slices: Linux 6.12+)";
+  }
+  const auto at_default = [kernel_default] {
+    const auto all = ThreadSlicesMicros();
+    return static_cast<long>(std::count(all.begin(), all.end(), kernel_default));
+  };
+  const long before = at_default();
+  auto scheduler = RanOneRequest(SchedulerOptions{});
+  EXPECT_EQ(AwaitCount(at_default, before + 3) - before, 3) << "compute + step helper + encoding";
+  EXPECT_EQ(ThisThreadSliceMicros(), 150);
+  EXPECT_FALSE(RequestThisThreadSlice(99).ok());
+  EXPECT_FALSE(RequestThisThreadSlice(100'001).ok());
+  scheduler.reset();
+  ASSERT_TRUE(RequestThisThreadSlice(0).ok());
+  EXPECT_EQ(ThisThreadSliceMicros(), kernel_default);
+}
+
 }  // namespace
 }  // namespace equidiff::server

@@ -137,6 +137,12 @@ TEST(ServerProcessTest, MistypedComputePolicyIsRefused) {
   EXPECT_THAT(p.Output(), HasSubstr("--compute_policy lowest: expected normal or idle"));
 }
 
+TEST(ServerProcessTest, TimeSliceOutsideTheKernelsRangeIsRefused) {
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address=", "--rpc_slice_us=50"});
+  EXPECT_EQ(p.WaitExit(std::chrono::seconds(30)), 2) << p.Output();
+  EXPECT_THAT(p.Output(), HasSubstr("--rpc_slice_us 50: time slice 50 us: expected 0 or 100 to 100000"));
+}
+
 bool HealthServing(int port) {
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));

@@ -11,6 +11,7 @@
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
 #include "cpu_budget.h"
+#include "thread_priority.h"
 #include "inference_server.h"
 #include "spdlog/spdlog.h"
 
@@ -40,6 +41,10 @@ ABSL_FLAG(std::string, compute_policy, "normal",
           "normal or idle: idle runs the compute, step and encoding threads under SCHED_IDLE, so that a gRPC thread "
           "that wakes takes the core at once (refusals answered without waiting out a compute thread's time slice); "
           "they then also yield to every other normal thread of their cgroup");
+ABSL_FLAG(int, rpc_slice_us, 100,
+          "time slice (microseconds, 100-100000; 0: the kernel's) the gRPC and metrics threads ask the kernel for; "
+          "the compute, step and encoding threads keep the default, so a gRPC thread that wakes preempts them at once "
+          "(Linux 6.12+; ignored by older kernels)");
 ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
@@ -54,6 +59,23 @@ ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
           "fp32 or bf16: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning)");
 
 namespace {
+
+// Asked for on the main thread before any other starts: gRPC's and the metrics endpoint's
+// threads inherit it; the scheduler's threads return to the default (Scheduler::LowerPriority).
+bool RequestRpcSlice(int micros) {
+  const absl::Status s = equidiff::server::RequestThisThreadSlice(micros);
+  if (absl::IsInvalidArgument(s)) {
+    std::fprintf(stderr, "--rpc_slice_us %d: %s\n", micros, std::string(s.message()).c_str());
+    return false;
+  }
+  if (!s.ok()) {  // a kernel (or seccomp profile) that refuses: serve, only slower to refuse
+    spdlog::warn("gRPC threads keep the kernel's time slice: {}", std::string(s.message()));
+    return true;
+  }
+  spdlog::info("gRPC threads' time slice: {} us (kernel reports {} us)", micros,
+               equidiff::server::ThisThreadSliceMicros());
+  return true;
+}
 
 // spdlog's from_str() turns any unknown name into "off": a typo would silence the server.
 bool ParseLogLevel(const std::string& name, spdlog::level::level_enum* level) {
@@ -151,6 +173,7 @@ int main(int argc, char** argv) {
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
   o.precision = absl::GetFlag(FLAGS_precision);
+  if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
   auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
   if (!server.ok()) {
     spdlog::critical("cannot start: {}", server.status().ToString());

@@ -35,6 +35,10 @@ Scheduler::~Scheduler() {
 }
 
 void Scheduler::LowerPriority(const char* thread) const {
+  // The thread that made the scheduler may have asked for a short slice (main.cc does, for
+  // gRPC's threads); the compute side takes the kernel's default, so that gRPC's preempt it.
+  if (auto s = RequestThisThreadSlice(0); !s.ok())
+    spdlog::warn("{} thread keeps its time slice: {}", thread, std::string(s.message()));
   if (auto s = LowerThisThreadPriority(options_.compute_nice); !s.ok())
     spdlog::warn("{} thread keeps its priority: {}", thread, std::string(s.message()));
   if (!options_.compute_idle_policy) return;

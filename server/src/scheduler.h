@@ -73,6 +73,8 @@ class Scheduler {
     bool stopping = false;
   };
   void Loop(int thread_index);
+  // Gives the calling (compute or encoding) thread the kernel's default time slice, then the
+  // nice increment and policy of the options: below the gRPC threads (thread_priority.h).
   void LowerPriority(const char* thread) const;
   void PrefetchLoop();  // the prefetch thread: encodes queued requests, earliest first
   Intake TakeRequests(const BatchRunner& runner);

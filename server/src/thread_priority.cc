@@ -7,8 +7,10 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 
+#include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 
 namespace equidiff::server {
@@ -17,6 +19,26 @@ namespace {
 // setpriority(PRIO_PROCESS, tid) addresses one thread on Linux (a thread id is a process id
 // there); the process id would address only the main thread.
 id_t ThisThreadId() { return static_cast<id_t>(syscall(SYS_gettid)); }
+
+// The kernel's struct sched_attr (linux/sched/types.h, which clashes with <sched.h>'s
+// sched_param); glibc 2.36 has no sched_getattr/sched_setattr wrappers either.
+struct SchedAttr {
+  uint32_t size;
+  uint32_t sched_policy;
+  uint64_t sched_flags;
+  int32_t sched_nice;
+  uint32_t sched_priority;
+  uint64_t sched_runtime;  // fair class: the requested slice, in nanoseconds
+  uint64_t sched_deadline;
+  uint64_t sched_period;
+};
+
+absl::StatusOr<SchedAttr> ThisThreadSchedAttr() {
+  SchedAttr a{};
+  if (syscall(SYS_sched_getattr, 0, &a, sizeof a, 0) != 0)
+    return absl::InternalError(absl::StrCat("sched_getattr: ", std::strerror(errno)));
+  return a;
+}
 
 }  // namespace
 
@@ -44,6 +66,25 @@ absl::Status MoveThisThreadToIdlePolicy() {
   if (const int err = pthread_setschedparam(pthread_self(), SCHED_IDLE, &param); err != 0)
     return absl::InternalError(absl::StrCat("pthread_setschedparam(SCHED_IDLE): ", std::strerror(err)));
   return absl::OkStatus();
+}
+
+absl::Status RequestThisThreadSlice(int micros) {
+  if (micros != 0 && (micros < 100 || micros > 100'000))
+    return absl::InvalidArgumentError(absl::StrCat("time slice ", micros, " us: expected 0 or 100 to 100000"));
+  auto attr = ThisThreadSchedAttr();
+  if (!attr.ok()) return attr.status();
+  // Read, change the slice, write back: policy and nice stay as they are.
+  attr->size = sizeof(SchedAttr);
+  attr->sched_flags = 0;
+  attr->sched_runtime = static_cast<uint64_t>(micros) * 1000;
+  if (syscall(SYS_sched_setattr, 0, &*attr, 0) != 0)
+    return absl::InternalError(absl::StrCat("sched_setattr(slice ", micros, " us): ", std::strerror(errno)));
+  return absl::OkStatus();
+}
+
+int ThisThreadSliceMicros() {
+  auto attr = ThisThreadSchedAttr();
+  return attr.ok() ? static_cast<int>(attr->sched_runtime / 1000) : 0;
 }
 
 bool ThisThreadHasIdlePolicy() {

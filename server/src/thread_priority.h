@@ -20,6 +20,17 @@ absl::Status LowerThisThreadPriority(int increment);
 // that cgroup; without one it yields to every normal thread of the machine.
 absl::Status MoveThisThreadToIdlePolicy();
 
+// Asks the kernel to give the calling thread time slices of `micros` microseconds (100 to
+// 100,000), or the kernel's default slice with 0; threads it starts later inherit the request.
+// Linux's EEVDF scheduler (6.12 on) gives a thread with a shorter slice an earlier deadline, so
+// one that wakes (a gRPC thread: a call has arrived) preempts a running thread with the default
+// slice (a compute thread) at once instead of after that thread's slice. Unlike SCHED_IDLE, it
+// changes nothing about the CPU share. Needs no privilege; older kernels accept and ignore it.
+absl::Status RequestThisThreadSlice(int micros);
+
+// The calling thread's time slice in microseconds as sched_getattr reports it (0: none).
+int ThisThreadSliceMicros();
+
 // Whether the calling thread runs under SCHED_IDLE.
 bool ThisThreadHasIdlePolicy();
 
