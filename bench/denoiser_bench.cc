@@ -13,29 +13,19 @@
 
 #include "Eigen/Core"
 #include "equidiff/blas_threads.h"
+#include "bench_scene.h"
 #include "equidiff/engine.h"
 #include "equidiff/kernel_isa.h"
 #include "equidiff/precision.h"
 
 using namespace equidiff;
+using equidiff::bench::MakeScene;
 
 // The FMA-peak helpers pass vectors by value between functions of one target: no ABI is crossed.
 #pragma GCC diagnostic ignored "-Wpsabi"
 using Clock = std::chrono::steady_clock;
 
 static double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
-
-static Scene MakeScene(std::mt19937& gen, int neighbours) {
-  std::normal_distribution<double> n(0, 1);
-  Scene s;
-  for (int t = 0; t < 15; ++t) s.target.push_back({0.1 * n(gen), -28 + 2.0 * t});
-  for (int j = 0; j < neighbours; ++j) {
-    const double x = 3.7 * (j % 5 - 2), y = 45 * n(gen) / 3;
-    s.neighbours.emplace_back();
-    for (int t = 0; t < 15; ++t) s.neighbours.back().push_back({x, y - 28 + 2.0 * t});
-  }
-  return s;
-}
 
 // Best-of-three fp32 GEMM rate of OpenBLAS on a large square product (all threads; the engine
 // keeps OpenBLAS at one thread otherwise).

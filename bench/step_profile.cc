@@ -8,24 +8,13 @@
 #include <random>
 #include <string>
 
+#include "bench_scene.h"
 #include "equidiff/engine.h"
 #include "equidiff/precision.h"
 
 using namespace equidiff;
+using equidiff::bench::MakeScene;
 using Clock = std::chrono::steady_clock;
-
-// The scenes of denoiser_bench: a target driving straight, neighbours in five lanes around it.
-static Scene MakeScene(std::mt19937& gen, int neighbours) {
-  std::normal_distribution<double> n(0, 1);
-  Scene s;
-  for (int t = 0; t < 15; ++t) s.target.push_back({0.1 * n(gen), -28 + 2.0 * t});
-  for (int j = 0; j < neighbours; ++j) {
-    const double x = 3.7 * (j % 5 - 2), y = 45 * n(gen) / 3;
-    s.neighbours.emplace_back();
-    for (int t = 0; t < 15; ++t) s.neighbours.back().push_back({x, y - 28 + 2.0 * t});
-  }
-  return s;
-}
 
 int main(int argc, char** argv) {
   if (argc < 2) {
