@@ -137,6 +137,9 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                 "scratch_c128_nonoise_i80lateral (a uniform soup), no training"),
               ("soup_10_12_13", "checkpoint averaging of scratch_c128_nonoise_us101mix, scratch_c128_nonoise_i80lateral "
                                 "and scratch_c128_nonoise_i80lateral2, no training"),
+              ("soup_19_20", "checkpoint averaging of the two anneals of scratch_c128_nonoise_i80lateral7: "
+                             "scratch_c128_nonoise_anneal (6,000 steps) and scratch_c128_nonoise_anneal_long (12,000), "
+                             "no training"),
               ("soup_11_12_13", "checkpoint averaging of scratch_c128_nonoise_sim, scratch_c128_nonoise_i80lateral and "
                                 "scratch_c128_nonoise_i80lateral2, no training"))
 
