@@ -175,6 +175,8 @@ TEST(ServerProcessTest, GrpcThreadsGetTheShortSliceAndComputeThreadsTheDefault) 
     GTEST_SKIP() << "this kernel reports no per-thread slices (EEVDF custom slices: Linux 6.12+)";
   ServerProcess p(common);
   ASSERT_GT(p.WaitForPort(std::chrono::seconds(30)), 0) << p.Output();
+  if (p.Output().find("gRPC threads keep the kernel's time slice") != std::string::npos)
+    GTEST_SKIP() << "the kernel or a seccomp profile refuses sched_setattr here: " << p.Output();
   EXPECT_THAT(p.Output(), HasSubstr("gRPC threads' time slice: 100 us (kernel reports 100 us)"));
   const auto slices = ThreadSlices(p.pid());
   EXPECT_EQ(slices.at(p.pid()), 100'000) << "the main thread";
