@@ -16,6 +16,7 @@
 #include "scheduler.h"
 #include "thread_priority.h"
 #include "support/test_scenes.h"
+#include "support/thread_slices.h"
 
 namespace equidiff::server {
 namespace {
@@ -400,18 +401,6 @@ TEST_F(SchedulerTest, WithTheIdlePolicyComputeStepAndEncodingThreadsRunUnderSche
   EXPECT_EQ(ThreadsUnderIdlePolicy(), before) << "the threads are gone with the scheduler";
 }
 
-// Every thread's time slice in microseconds (the "se.slice" line of /proc/self/task/*/sched,
-// in nanoseconds there); empty on a kernel that does not report one.
-std::vector<long> ThreadSlicesMicros() {
-  std::vector<long> out;
-  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
-    std::ifstream f(task.path() / "sched");
-    for (std::string line; std::getline(f, line);)
-      if (line.rfind("se.slice", 0) == 0) out.push_back(std::stol(line.substr(line.find(':') + 1)) / 1000);
-  }
-  return out;
-}
-
 // The server's main thread asks for a short slice that gRPC's threads inherit (main.cc); the
 // compute thread, its step helper and the encoding thread go back to the kernel's default, so
 // that a gRPC thread that wakes preempts them. Here the test thread stands in for main.
@@ -423,8 +412,7 @@ TEST_F(SchedulerTest, ComputeStepAndEncodingThreadsLeaveTheShortSliceOfTheThread
     GTEST_SKIP() << "this kernel has no per-thread slices (EEVDF custom slices: Linux 6.12+)";
   }
   const auto at_default = [kernel_default] {
-    const auto all = ThreadSlicesMicros();
-    return static_cast<long>(std::count(all.begin(), all.end(), kernel_default));
+    return testing::CountThreadsOnSlice(testing::ThreadSlicesNanos(getpid()), kernel_default * 1000L);
   };
   const long before = at_default();
   auto scheduler = RanOneRequest(SchedulerOptions{});

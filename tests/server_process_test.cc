@@ -9,12 +9,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
-#include <map>
 #include <string>
 #include <thread>
 #include <vector>
@@ -23,6 +19,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "support/thread_slices.h"
 
 namespace {
 
@@ -149,45 +146,28 @@ TEST(ServerProcessTest, TimeSliceOutsideTheKernelsRangeIsRefused) {
   EXPECT_THAT(p.Output(), HasSubstr("--rpc_slice_us 50: time slice 50 us: expected 0 or 100 to 100000"));
 }
 
-// The time slice of every thread of process `pid`, in nanoseconds ("se.slice" of
-// /proc/PID/task/*/sched), by thread id; empty where the kernel reports none.
-std::map<int, long> ThreadSlices(pid_t pid) {
-  std::map<int, long> out;
-  for (const auto& task : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task")) {
-    std::ifstream f(task.path() / "sched");
-    for (std::string line; std::getline(f, line);)
-      if (line.rfind("se.slice", 0) == 0)
-        out[std::stoi(task.path().filename())] = std::stol(line.substr(line.find(':') + 1));
-  }
-  return out;
-}
-
-long CountSlice(const std::map<int, long>& slices, long ns) {
-  return std::count_if(slices.begin(), slices.end(), [ns](const auto& s) { return s.second == ns; });
-}
-
 // main.cc asks for 100 us before gRPC starts its threads; the compute thread, its step helper and
 // the encoding thread go back to the kernel's default. --rpc_slice_us=0 leaves every thread there.
 TEST(ServerProcessTest, GrpcThreadsGetTheShortSliceAndComputeThreadsTheDefault) {
   const std::vector<std::string> common = {kWeights, "--address=127.0.0.1:0", "--metrics_address=",
                                            "--compute_threads=1", "--step_threads=2"};
-  if (ThreadSlices(getpid()).empty())
+  if (equidiff::testing::ThreadSlicesNanos(getpid()).empty())
     GTEST_SKIP() << "this kernel reports no per-thread slices (EEVDF custom slices: Linux 6.12+)";
   ServerProcess p(common);
   ASSERT_GT(p.WaitForPort(std::chrono::seconds(30)), 0) << p.Output();
   if (p.Output().find("gRPC threads keep the kernel's time slice") != std::string::npos)
     GTEST_SKIP() << "the kernel or a seccomp profile refuses sched_setattr here: " << p.Output();
   EXPECT_THAT(p.Output(), HasSubstr("gRPC threads' time slice: 100 us (kernel reports 100 us)"));
-  const auto slices = ThreadSlices(p.pid());
+  const auto slices = equidiff::testing::ThreadSlicesNanos(p.pid());
   EXPECT_EQ(slices.at(p.pid()), 100'000) << "the main thread";
-  EXPECT_GE(CountSlice(slices, 100'000), 3) << "main and gRPC's threads";
-  EXPECT_GE(static_cast<long>(slices.size()) - CountSlice(slices, 100'000), 3) << "compute, step helper, encoding";
+  EXPECT_GE(equidiff::testing::CountThreadsOnSlice(slices, 100'000), 3) << "main and gRPC's threads";
+  EXPECT_GE(static_cast<long>(slices.size()) - equidiff::testing::CountThreadsOnSlice(slices, 100'000), 3) << "compute, step helper, encoding";
 
   auto off = common;
   off.push_back("--rpc_slice_us=0");
   ServerProcess q(off);
   ASSERT_GT(q.WaitForPort(std::chrono::seconds(30)), 0) << q.Output();
-  EXPECT_EQ(CountSlice(ThreadSlices(q.pid()), 100'000), 0);
+  EXPECT_EQ(equidiff::testing::CountThreadsOnSlice(equidiff::testing::ThreadSlicesNanos(q.pid()), 100'000), 0);
 }
 
 bool HealthServing(int port) {
