@@ -130,6 +130,11 @@ EXTRA_RUNS = (("previous_shipped", "the weights shipped before this protocol (US
                                                    "protocol/scratch_c128_nonoise_anneal_long.json, best at 11,000; AdamW "
                                                    "restarted), validation-selected: never saw any test minute of either "
                                                    "file"),
+              ("scratch_c128_nonoise_anneal_xlong", "scratch_c128_nonoise_i80lateral7 trained further with the rate "
+                                                    "decayed from 5e-5 to 1e-6 over 18,000 steps on a half cosine "
+                                                    "(training/configs/protocol/scratch_c128_nonoise_anneal_xlong.json, "
+                                                    "stopped at 15,500, best there; AdamW restarted), validation-selected: "
+                                                    "never saw any test minute of either file"),
               ("soup_12_13", "checkpoint averaging: the element-wise mean of the weights of scratch_c128_nonoise_i80lateral "
                              "and scratch_c128_nonoise_i80lateral2 (training/tools/average_weights.py), no training"),
               ("soup_10_11_12", "checkpoint averaging of the three levers started from scratch_c128_nonoise_continue3: "
