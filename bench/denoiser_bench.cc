@@ -1,7 +1,8 @@
 // Denoiser throughput (sample-steps/s) against the machine's fp32 GEMM rate, measured in the
 // same run, plus one 20-sample DDPM-200 scene end to end and peak memory. Every configuration
-// runs in fp32 and, where the CPU has AVX512-BF16, right after it in bf16 (docs/precision.md),
-// so the two rates of a line pair come from the same moment of a shared machine.
+// runs in fp32 and, where the CPU has AVX512-BF16, right after it in bf16, and in int8 where it
+// also has AVX512-VNNI (docs/precision.md), so the rates of a configuration come from the same
+// moment of a shared machine.
 // usage: denoiser_bench WEIGHTS   (prints JSON lines, one per configuration and precision)
 #include <immintrin.h>
 #include <sys/resource.h>
@@ -120,6 +121,10 @@ int main(int argc, char** argv) {
   if (Bf16Available()) bf16 = Engine::Load(argv[1], {Precision::kBf16});
   if (bf16.ok() && (*bf16)->precision() == Precision::kBf16) engines.push_back(bf16->get());
   else std::fprintf(stderr, "bf16 not available here: fp32 rows only\n");
+  absl::StatusOr<std::unique_ptr<Engine>> int8 = absl::UnavailableError("no AVX512-VNNI");
+  if (Int8Available()) int8 = Engine::Load(argv[1], {Precision::kInt8});
+  if (int8.ok() && (*int8)->precision() == Precision::kInt8) engines.push_back(int8->get());
+  else std::fprintf(stderr, "int8 not available here: no int8 rows\n");
   const ModelConfig& cfg = (*engine)->config();
   const double peak = GemmPeak();
   const int cores = static_cast<int>(std::thread::hardware_concurrency());

@@ -1,7 +1,7 @@
 // Steps one DiffusionBatch configuration for a fixed time, for a profiler to sample (`perf record
 // ./build/bench/step_profile ...`): denoiser_bench runs every configuration in turn, which mixes
 // them in a profile. Prints the rate it reached.
-// usage: step_profile WEIGHTS [rows=1280] [neighbours=32] [fp32|bf16] [threads=1] [seconds=10]
+// usage: step_profile WEIGHTS [rows=1280] [neighbours=32] [fp32|bf16|int8] [threads=1] [seconds=10]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -18,7 +18,7 @@ using Clock = std::chrono::steady_clock;
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s WEIGHTS [rows] [neighbours] [fp32|bf16] [threads] [seconds]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s WEIGHTS [rows] [neighbours] [fp32|bf16|int8] [threads] [seconds]\n", argv[0]);
     return 2;
   }
   const int rows = argc > 2 ? std::atoi(argv[2]) : 1280, neighbours = argc > 3 ? std::atoi(argv[3]) : 32;

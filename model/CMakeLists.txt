@@ -22,6 +22,7 @@ add_library(equidiff_model
   src/vn_kernels.cc
   src/kernel_isa.cc
   src/gemm_bf16.cc
+  src/gemm_int8.cc
   src/precision.cc
   src/schedule.cc
   src/noise.cc

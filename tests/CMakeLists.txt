@@ -42,6 +42,12 @@ target_compile_definitions(precision_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
   EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>" EQUIDIFF_EVAL_BIN="$<TARGET_FILE:equidiff_eval_tool>")
 add_dependencies(precision_test equidiff_server equidiff_eval_tool)
+# The int8 path (docs/precision.md): kernel, batching within int8, int8 vs fp32, fallback.
+equidiff_test(int8_test)
+target_link_libraries(int8_test PRIVATE spdlog::spdlog equidiff_malloc_counter)
+target_link_options(int8_test PRIVATE -Wl,--wrap=malloc)
+target_compile_definitions(int8_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
 
 # When PyTorch is installed, regenerate the parity fixture from the twin's current code and
 # check (a) it equals the committed one and (b) the C++ engine matches the fresh one too, so

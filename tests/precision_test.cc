@@ -1,8 +1,8 @@
 // The bf16 path (docs/precision.md): the kernel against a double-precision sum of the same
 // bf16-rounded inputs; bit-identical batching within bf16 (a row alone and anywhere in a
 // 1280-row batch); bf16 close to fp32 on the shipped weights; the fp32 fallback and its log
-// line; --precision refused when it is neither fp32 nor bf16. Tests that need AVX512-BF16 skip,
-// saying so, only where the CPU lacks it.
+// line; --precision refused when it is not fp32, bf16 or int8 (the int8 path: int8_test). Tests
+// that need AVX512-BF16 skip, saying so, only where the CPU lacks it.
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -11,13 +11,12 @@
 #include <cstdlib>
 #include <cstring>
 #include <random>
-#include <sstream>
 
 #include "equidiff/gemm_bf16.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "spdlog/sinks/ostream_sink.h"
 #include "spdlog/spdlog.h"
+#include "support/denoiser_rows.h"
 #include "support/malloc_counter.h"
 #include "support/test_scenes.h"
 
@@ -25,20 +24,20 @@ namespace equidiff {
 namespace {
 
 using ::testing::HasSubstr;
+using testing::Departure;
+using testing::LoadShipped;
+using testing::LogCapture;
+using testing::MakeRows;
+using testing::MeasureDeparture;
+using testing::Rows;
+using testing::RunDenoiser;
+using testing::SameBits;
 
 #define REQUIRE_BF16()                                                                                       \
   do {                                                                                                       \
     if (!CpuHasBf16()) GTEST_SKIP() << "this CPU has no AVX512-BF16: the bf16 kernel cannot run here";       \
     unsetenv("EQUIDIFF_DISABLE_BF16");                                                                       \
   } while (0)
-
-std::unique_ptr<Engine> LoadShipped(Precision p) {
-  auto engine = Engine::Load(EQUIDIFF_SHIPPED_WEIGHTS, {p});
-  EXPECT_TRUE(engine.ok()) << engine.status();
-  return engine.ok() ? std::move(*engine) : nullptr;
-}
-
-bool SameBits(const float* a, const float* b, int n) { return std::memcmp(a, b, sizeof(float) * n) == 0; }
 
 // ---- the kernel ----
 
@@ -98,37 +97,6 @@ TEST(GemmBf16Test, AColumnsResultDoesNotDependOnItsPlaceOrTheProductsWidth) {
 }
 
 // ---- the denoiser on the shipped weights ----
-
-struct Rows {
-  std::vector<SceneContext> ctx;
-  std::vector<std::vector<float>> y, eps;
-  std::vector<int> k;
-};
-
-// `count` rows over 20-row scenes, N(0, 1) inputs (what x_k is at large k), steps spread over 0..199.
-Rows MakeRows(const Engine& engine, int count, unsigned seed) {
-  std::mt19937 gen(seed);
-  std::normal_distribution<float> n(0, 1);
-  Rows r;
-  const int dims = 2 * engine.config().future_len;
-  for (int s = 0; s < (count + 19) / 20; ++s) r.ctx.push_back(*engine.Encode(testing::RandomScene(gen, s % 12)));
-  for (int i = 0; i < count; ++i) {
-    r.y.emplace_back(dims);
-    for (float& v : r.y.back()) v = n(gen);
-    r.eps.emplace_back(dims, NAN);
-    r.k.push_back(static_cast<int>(gen() % engine.config().diffusion_steps));
-  }
-  return r;
-}
-
-// Runs rows [0, count) of `r` through one Denoiser call, row `at` of the batch being row `row`.
-void RunDenoiser(const Engine& engine, Rows& r, int count, int row = -1, int at = -1) {
-  std::vector<DenoiseRow> rows;
-  for (int i = 0; i < count; ++i) rows.push_back({&r.ctx[i / 20], r.k[i], r.y[i].data(), r.eps[i].data()});
-  if (at >= 0) std::swap(rows[at], rows[row]);
-  Denoiser d(engine.params(), count, engine.bf16_weights());
-  d.Run(rows.data(), count);
-}
 
 TEST(PrecisionTest, Bf16RowIsBitIdenticalAloneAndAnywhereInA1280RowBatch) {
   REQUIRE_BF16();
@@ -229,29 +197,12 @@ TEST(PrecisionTest, Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights) {
   ASSERT_NE(b.ctx[1].tokens_bf16, nullptr);
   RunDenoiser(*fp32, a, 400);
   RunDenoiser(*bf16, b, 400);
-  double diff2 = 0, ref2 = 0, worst = 0;
-  double worst_by_step[3] = {0, 0, 0};  // steps 0-9, 10-49, 50-199
-  size_t worst_row = 0;
-  std::vector<double> abs_diffs;
-  for (size_t i = 0; i < a.eps.size(); ++i)
-    for (size_t t = 0; t < a.eps[i].size(); ++t) {
-      const double d = b.eps[i][t] - a.eps[i][t];
-      diff2 += d * d;
-      ref2 += a.eps[i][t] * a.eps[i][t];
-      if (std::abs(d) > worst) worst = std::abs(d), worst_row = i;
-      double& bucket = worst_by_step[a.k[i] < 10 ? 0 : a.k[i] < 50 ? 1 : 2];
-      bucket = std::max(bucket, std::abs(d));
-      abs_diffs.push_back(std::abs(d));
-    }
-  const double out_rms = std::sqrt(ref2 / abs_diffs.size());
-  const double rel = std::sqrt(diff2 / ref2), worst_rel = worst / out_rms;
-  // The tail, to tell one outlying element from a spread-out error when the bound is crossed.
-  std::sort(abs_diffs.begin(), abs_diffs.end());
-  const double p999_rel = abs_diffs[static_cast<size_t>(0.999 * (abs_diffs.size() - 1))] / out_rms;
+  const Departure d = MeasureDeparture(a, b);
   std::printf("bf16 vs fp32 eps: relative RMS %.4f, worst element %.4f of the output's RMS (row %zu, step %d), "
-              "99.9th percentile %.4f; worst at steps 0-9 / 10-49 / 50-199: %.4f / %.4f / %.4f\n", rel, worst_rel,
-              worst_row, a.k[worst_row], p999_rel, worst_by_step[0] / out_rms, worst_by_step[1] / out_rms,
-              worst_by_step[2] / out_rms);
+              "99.9th percentile %.4f; worst at steps 0-9 / 10-49 / 50-199: %.4f / %.4f / %.4f\n", d.relative_rms,
+              d.worst, d.worst_row, a.k[d.worst_row], d.p999, d.worst_by_step[0], d.worst_by_step[1],
+              d.worst_by_step[2]);
+  const double rel = d.relative_rms, worst_rel = d.worst;
   EXPECT_GT(rel, 0.0);  // it really ran in bf16
   EXPECT_LT(rel, 0.015);
   EXPECT_LT(worst_rel, 0.08);
@@ -295,20 +246,6 @@ TEST(PrecisionTest, Bf16EngineRunsTheAttentionProductsOnItsBf16Tokens) {
 
 // ---- fallback and flags ----
 
-// Captures what spdlog's default logger writes while alive.
-class LogCapture {
- public:
-  LogCapture() : previous_(spdlog::default_logger()) {
-    spdlog::set_default_logger(std::make_shared<spdlog::logger>("capture", std::make_shared<spdlog::sinks::ostream_sink_mt>(out_)));
-  }
-  ~LogCapture() { spdlog::set_default_logger(previous_); }
-  std::string text() const { return out_.str(); }
-
- private:
-  std::ostringstream out_;
-  std::shared_ptr<spdlog::logger> previous_;
-};
-
 TEST(PrecisionTest, Bf16FallsBackToFp32WithOneLogLineWhenDisabled) {
   setenv("EQUIDIFF_DISABLE_BF16", "1", 1);
   std::string log;
@@ -344,16 +281,18 @@ TEST(PrecisionTest, Fp32EngineLogsNothingAndRequestedPrecisionIsKept) {
   else EXPECT_EQ(ResolvePrecision(Precision::kBf16), Precision::kFp32);
 }
 
-TEST(PrecisionTest, ParsesOnlyFp32AndBf16) {
+TEST(PrecisionTest, ParsesOnlyFp32Bf16AndInt8) {
   EXPECT_EQ(*ParsePrecision("fp32"), Precision::kFp32);
   EXPECT_EQ(*ParsePrecision("bf16"), Precision::kBf16);
-  for (const char* bad : {"", "fp16", "BF16", "bf16 ", "float"}) {
+  EXPECT_EQ(*ParsePrecision("int8"), Precision::kInt8);
+  for (const char* bad : {"", "fp16", "BF16", "bf16 ", "float", "INT8", "i8"}) {
     auto p = ParsePrecision(bad);
     ASSERT_FALSE(p.ok()) << bad;
     EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_THAT(std::string(p.status().message()), HasSubstr("expected fp32 or bf16"));
+    EXPECT_THAT(std::string(p.status().message()), HasSubstr("expected fp32, bf16 or int8"));
   }
   EXPECT_STREQ(PrecisionName(Precision::kBf16), "bf16");
+  EXPECT_STREQ(PrecisionName(Precision::kInt8), "int8");
   EXPECT_EQ(AbslUnparseFlag(Precision::kFp32), "fp32");
 }
 
@@ -374,7 +313,7 @@ TEST(PrecisionTest, ToolsRefuseAnInvalidPrecisionNamingTheFlag) {
     const int rc = Shell(std::string(bin) + " --precision=fp16", &out);
     EXPECT_NE(rc, 0) << bin;
     EXPECT_THAT(out, HasSubstr("'precision'")) << bin;
-    EXPECT_THAT(out, HasSubstr("expected fp32 or bf16")) << bin;
+    EXPECT_THAT(out, HasSubstr("expected fp32, bf16 or int8")) << bin;
   }
 }
 

@@ -34,7 +34,8 @@ ABSL_FLAG(std::string, scenes_json, "",
 ABSL_FLAG(std::string, name, "", "label for the markdown row");
 ABSL_FLAG(int, bootstrap, 2000, "vehicle resamples for the 95 % intervals of the ratio to constant velocity");
 ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kFp32,
-          "fp32 or bf16: the denoiser's products (docs/precision.md; bf16 without AVX512-BF16 runs fp32)");
+          "fp32, bf16 or int8: the denoiser's products (docs/precision.md; bf16 without AVX512-BF16 runs fp32, "
+          "int8 without AVX512-VNNI bf16)");
 
 using namespace equidiff;
 

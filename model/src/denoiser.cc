@@ -24,18 +24,26 @@ void AddScaled(float w, const float* __restrict zx, const float* __restrict zy, 
   for (int i = 0; i < g; ++i) oy[i] += w * zy[i];
 }
 
-PackedBf16 PackMatrix(const Matrix& w) {
-  return PackedBf16(w.data(), static_cast<int>(w.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()));
+template <typename Packed>
+Packed PackMatrix(const Matrix& w) {
+  return Packed(w.data(), static_cast<int>(w.rows()), static_cast<int>(w.rows()), static_cast<int>(w.cols()));
 }
 
 }  // namespace
 
-std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const ModelParams& p) {
+std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const ModelParams& p, bool with_int8) {
   auto w = std::make_unique<Bf16DenoiserWeights>();
-  w->lift = PackMatrix(p.lift);
-  w->out = PackMatrix(p.out);
-  for (const BlockParams& b : p.blocks)
-    w->blocks.push_back({PackMatrix(b.w_qkz), PackMatrix(b.w_o), PackMatrix(b.w_1u), PackMatrix(b.w_2)});
+  w->lift = PackMatrix<PackedBf16>(p.lift);
+  w->out = PackMatrix<PackedBf16>(p.out);
+  for (const BlockParams& b : p.blocks) {
+    w->blocks.push_back({PackMatrix<PackedBf16>(b.w_qkz), PackMatrix<PackedBf16>(b.w_o), PackMatrix<PackedBf16>(b.w_1u),
+                         PackMatrix<PackedBf16>(b.w_2)});
+    // The lift (C x 39) and the output map (25 x C) stay bf16: they carry under 1 % of the
+    // multiply-adds, and quantising their mixed-scale inputs doubled int8's error (docs/precision.md).
+    if (with_int8)
+      w->int8_blocks.push_back({PackMatrix<PackedInt8>(b.w_qkz), PackMatrix<PackedInt8>(b.w_o),
+                                PackMatrix<PackedInt8>(b.w_1u), PackMatrix<PackedInt8>(b.w_2)});
+  }
   return w;
 }
 
@@ -59,6 +67,7 @@ Denoiser::Denoiser(const ModelParams& p, int max_rows, const Bf16DenoiserWeights
   const int c = cfg.channels;
   if (bf16_)
     bf16_scratch_.resize(GemmBf16ScratchSize(std::max({cfg.input_rows(), c, cfg.max_neighbours})));
+  if (bf16_ && !bf16_->int8_blocks.empty()) int8_scratch_.resize(GemmInt8ScratchSize(c));  // every int8 map has k = C
   const int w = 2 * chunk_rows_;
   xin_.resize(cfg.input_rows(), w);
   x_.resize(c, w);
@@ -189,10 +198,16 @@ void Denoiser::AddGatedBranch(int l, int branch, const DenoiseRow* rows, int cou
   }
 }
 
-void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols) {
+void Denoiser::Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols,
+                   const PackedInt8* wi) {
+  const int ldb = static_cast<int>(in.rows()), ldc = static_cast<int>(out.rows());
+  if (wi != nullptr) return GemmInt8(*wi, in.data(), ldb, out.data(), ldc, cols, int8_scratch_.data());
   if (wb == nullptr) return Product(w, in, out, cols);
-  GemmBf16(*wb, in.data(), static_cast<int>(in.rows()), out.data(), static_cast<int>(out.rows()), cols,
-           bf16_scratch_.data());
+  GemmBf16(*wb, in.data(), ldb, out.data(), ldc, cols, bf16_scratch_.data());
+}
+
+const Bf16DenoiserWeights::Int8Block* Denoiser::Int8Weights(int block) const {
+  return bf16_ != nullptr && !bf16_->int8_blocks.empty() ? &bf16_->int8_blocks[block] : nullptr;
 }
 
 void Denoiser::Run(const DenoiseRow* rows, int count) {
@@ -241,15 +256,16 @@ void Denoiser::RunChunk(const DenoiseRow* rows, int count) {
   for (int l = 0; l < static_cast<int>(p_.blocks.size()); ++l) {
     const BlockParams& blk = p_.blocks[l];
     const Bf16DenoiserWeights::Block* bb = bf16_ ? &bf16_->blocks[l] : nullptr;
+    const Bf16DenoiserWeights::Int8Block* bi = Int8Weights(l);
     VnLayerNorm(blk.ln1_gamma, blk.ln1_beta, w);
-    Mix(blk.w_qkz, bb ? &bb->w_qkz : nullptr, xt_, qkz_, w);
+    Mix(blk.w_qkz, bb ? &bb->w_qkz : nullptr, xt_, qkz_, w, bi ? &bi->w_qkz : nullptr);
     Attention(l, rows, count);
-    Mix(blk.w_o, bb ? &bb->w_o : nullptr, att_, tmp_, w);
+    Mix(blk.w_o, bb ? &bb->w_o : nullptr, att_, tmp_, w, bi ? &bi->w_o : nullptr);
     AddGatedBranch(l, 0, rows, count);
     VnLayerNorm(blk.ln2_gamma, blk.ln2_beta, w);
-    Mix(blk.w_1u, bb ? &bb->w_1u : nullptr, xt_, q1u_, w);
+    Mix(blk.w_1u, bb ? &bb->w_1u : nullptr, xt_, q1u_, w, bi ? &bi->w_1u : nullptr);
     VnRelu(w);
-    Mix(blk.w_2, bb ? &bb->w_2 : nullptr, relu_, tmp_, w);
+    Mix(blk.w_2, bb ? &bb->w_2 : nullptr, relu_, tmp_, w, bi ? &bi->w_2 : nullptr);
     AddGatedBranch(l, 1, rows, count);
   }
   // 5. Output and context fusion out.

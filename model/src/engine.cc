@@ -29,7 +29,9 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
   if (!params.ok()) return params.status();
   auto engine = std::unique_ptr<Engine>(new Engine());
   engine->params_ = std::move(*params);
-  if (ResolvePrecision(options.precision) == Precision::kBf16) engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_);
+  engine->precision_ = ResolvePrecision(options.precision);
+  if (engine->precision_ != Precision::kFp32)
+    engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_, engine->precision_ == Precision::kInt8);
   engine->metadata_ = std::move(file.metadata);
   return engine;
 }

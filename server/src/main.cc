@@ -56,7 +56,8 @@ ABSL_FLAG(std::string, ssl_client_ca, "",
           "PEM CA bundle: mutual TLS, every client must present a certificate this CA signed");
 // bf16 by default: measured within the seed-to-seed spread of fp32 and faster (docs/precision.md).
 ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
-          "fp32 or bf16: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning)");
+          "fp32, bf16 or int8: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning; "
+          "int8 also AVX512-VNNI, else bf16)");
 
 namespace {
 

@@ -10,6 +10,7 @@
 
 #include "equidiff/encoder.h"
 #include "equidiff/gemm_bf16.h"
+#include "equidiff/gemm_int8.h"
 #include "equidiff/model_params.h"
 
 namespace equidiff {
@@ -24,14 +25,19 @@ struct DenoiseRow {
 // The denoiser's channel-mixing maps rounded to bf16 and packed for gemm_bf16.h, made once per
 // engine (docs/precision.md). With Bf16SceneTokens these and the attention's products over the
 // memory tokens are the products that run in bf16: the norms, the self term and softmax of the
-// attention, VNReLU, the gates and the context fusion stay fp32.
+// attention, VNReLU, the gates and the context fusion stay fp32. An int8 engine also packs the
+// blocks' square maps for gemm_int8.h (int8_blocks), which then run in int8 instead.
 struct Bf16DenoiserWeights {
   struct Block {
     PackedBf16 w_qkz, w_o, w_1u, w_2;
   };
+  struct Int8Block {
+    PackedInt8 w_qkz, w_o, w_1u, w_2;
+  };
   PackedBf16 lift, out;
   std::vector<Block> blocks;
-  static std::unique_ptr<const Bf16DenoiserWeights> Pack(const ModelParams& params);
+  std::vector<Int8Block> int8_blocks;  // empty for bf16
+  static std::unique_ptr<const Bf16DenoiserWeights> Pack(const ModelParams& params, bool with_int8 = false);
 };
 
 // One scene's memory tokens packed for gemm_bf16.h, made once per scene by a bf16 engine. Entry
@@ -46,8 +52,9 @@ std::shared_ptr<const Bf16SceneTokens> PackSceneTokens(const ModelConfig& config
 
 class Denoiser {
  public:
-  // With `bf16` (which must outlive the denoiser) its products run in bf16; only pass it where
-  // CpuHasBf16() (the engine decides: precision.h). nullptr: fp32.
+  // With `bf16` (which must outlive the denoiser) its products run in bf16, and the blocks'
+  // square maps in int8 where it holds int8_blocks; only pass it where CpuHasBf16() (and
+  // CpuHasVnni() for int8_blocks: the engine decides, precision.h). nullptr: fp32.
   Denoiser(const ModelParams& params, int max_rows, const Bf16DenoiserWeights* bf16 = nullptr);
   int max_rows() const { return max_rows_; }
   // rows.size() <= max_rows(). Each row's result depends only on that row's inputs.
@@ -72,14 +79,19 @@ class Denoiser {
   const Bf16SceneTokens* Bf16Tokens(const SceneContext& ctx) const;
   void VnRelu(int cols);
   void AddGatedBranch(int block, int branch, const DenoiseRow* rows, int count);
-  // out = w * in over `cols` columns: the fp32 kernel, or the bf16 one with w's packed copy wb.
-  void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols);
+  // out = w * in over `cols` columns: the int8 kernel with w's packed copy wi, else the bf16 one
+  // with wb, else the fp32 one.
+  void Mix(const Matrix& w, const PackedBf16* wb, const Matrix& in, Matrix& out, int cols,
+           const PackedInt8* wi = nullptr);
+  // Block l's int8 weights where this denoiser runs int8, else nullptr.
+  const Bf16DenoiserWeights::Int8Block* Int8Weights(int block) const;
 
   const ModelParams& p_;
   const Bf16DenoiserWeights* bf16_;
   int max_rows_;
   int chunk_rows_;  // min(max_rows, kChunkRows): the workspaces' width in rows
   std::vector<uint32_t> bf16_scratch_;  // one pass of activation columns as bf16 pairs
+  std::vector<uint32_t> int8_scratch_;  // ... or as int8 codes and their scales
   Matrix xin_, x_, xt_, qkz_, att_, tmp_, q1u_, relu_, e_;
   // Per head, for the rows of one scene: scores_ column j holds row j's [self; tokens] scores and
   // then their softmax (rows rounded up to 16 for the softmax kernel); token_x_/token_y_ the

@@ -50,7 +50,8 @@ struct JobResult {
 
 struct EngineOptions {
   // The denoiser's products (precision.h). bf16 where the CPU lacks AVX512-BF16 (or
-  // EQUIDIFF_DISABLE_BF16 is set) gives an fp32 engine and one warning in the log.
+  // EQUIDIFF_DISABLE_BF16 is set) gives an fp32 engine and one warning in the log; int8 where it
+  // lacks AVX512-VNNI a bf16 one.
   Precision precision = Precision::kFp32;
 };
 
@@ -62,9 +63,9 @@ class Engine {
   const ModelConfig& config() const { return params_.config; }
   const ModelParams& params() const { return params_; }
   // The precision this engine runs, after the fallback.
-  Precision precision() const { return bf16_ ? Precision::kBf16 : Precision::kFp32; }
-  // For every DiffusionBatch made from this engine (nullptr for fp32): DiffusionBatch(params(),
-  // rows, threads, bf16_weights()) runs at precision().
+  Precision precision() const { return precision_; }
+  // For every DiffusionBatch made from this engine (nullptr for fp32; with int8_blocks for
+  // int8): DiffusionBatch(params(), rows, threads, bf16_weights()) runs at precision().
   const Bf16DenoiserWeights* bf16_weights() const { return bf16_.get(); }
   const std::map<std::string, std::string>& metadata() const { return metadata_; }
 
@@ -87,6 +88,7 @@ class Engine {
   void PackTokens(SceneContext& ctx) const;  // a bf16 engine's tokens for its attention products
 
   ModelParams params_;
+  Precision precision_ = Precision::kFp32;
   std::unique_ptr<const Bf16DenoiserWeights> bf16_;  // packed once, shared by every batch
   std::map<std::string, std::string> metadata_;
 };
