@@ -11,13 +11,11 @@
 #include <vector>
 
 #include "Eigen/Core"
-#include "equidiff/diffusion_batch.h"
 #include "equidiff/gemm_int8.h"
 #include "equidiff/precision.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "support/denoiser_rows.h"
-#include "support/malloc_counter.h"
 #include "support/test_scenes.h"
 
 namespace equidiff {
@@ -109,46 +107,15 @@ TEST(Int8Test, SamplesAreBitIdenticalAloneAndInMixedBatches) {
   auto engine = LoadShipped(Precision::kInt8);
   ASSERT_NE(engine, nullptr);
   ASSERT_EQ(engine->precision(), Precision::kInt8);
-  std::mt19937 gen(3);
-  std::vector<SampleJob> jobs;
-  for (int j = 0; j < 5; ++j) {
-    SampleJob job;
-    job.scene = testing::RandomScene(gen, 3 * j, {40.0 * j, 5.0 * j});
-    job.num_samples = 4 + j;
-    job.seed = 60 + j;
-    job.sampler = j % 2 ? SamplerSpec{SamplerKind::kDdim, 8 + 4 * j} : SamplerSpec{SamplerKind::kDdim, 30};
-    jobs.push_back(job);
-  }
-  auto mixed = engine->Run(jobs, 7), wide = engine->Run(jobs, 64), threaded = engine->Run(jobs, 64, 2);
-  ASSERT_TRUE(mixed.ok() && wide.ok() && threaded.ok());
-  for (size_t j = 0; j < jobs.size(); ++j) {
-    auto alone = engine->Run({jobs[j]}, 1);
-    ASSERT_TRUE(alone.ok());
-    for (size_t s = 0; s < (*alone)[0].samples.size(); ++s)
-      for (const auto* other : {&*mixed, &*wide, &*threaded}) {
-        const auto& a = (*alone)[0].samples[s];
-        const auto& b = (*other)[j].samples[s];
-        ASSERT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(Point) * a.size())) << "job " << j << " sample " << s;
-      }
-  }
+  testing::ExpectSamplesBitIdenticalAloneAndInMixedBatches(*engine);
 }
 
 TEST(Int8Test, DiffusionStepDoesNotAllocate) {
   REQUIRE_INT8();
   auto engine = LoadShipped(Precision::kInt8);
   ASSERT_NE(engine, nullptr);
-  std::mt19937 gen(9);
-  auto ctx = engine->Encode(testing::RandomScene(gen, 6));
-  ASSERT_TRUE(ctx.ok());
-  Schedule ddim = *DdimSchedule(engine->config(), 20);
-  DiffusionBatch batch(engine->params(), 60, 2, engine->bf16_weights());
-  for (int i = 0; i < 60; ++i) batch.Add({&*ctx, &ddim, 1, static_cast<uint64_t>(i), nullptr, 0});
-  batch.Step();
-  EXPECT_EQ(testing::MallocsDuring([&] {
-              for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
-            }),
-            0);
-  EXPECT_EQ(batch.finished().size(), 60u);
+  ASSERT_EQ(engine->precision(), Precision::kInt8);
+  EXPECT_EQ(testing::MallocsDuringDiffusionSteps(*engine), 0u);
 }
 
 // Tolerance. Quantising both operands of a k = 128 product to 8 bits with one scale per weight

@@ -17,7 +17,6 @@
 #include "gtest/gtest.h"
 #include "spdlog/spdlog.h"
 #include "support/denoiser_rows.h"
-#include "support/malloc_counter.h"
 #include "support/test_scenes.h"
 
 namespace equidiff {
@@ -124,28 +123,7 @@ TEST(PrecisionTest, Bf16SamplesAreBitIdenticalAloneAndInMixedBatches) {
   auto engine = LoadShipped(Precision::kBf16);
   ASSERT_NE(engine, nullptr);
   ASSERT_EQ(engine->precision(), Precision::kBf16);
-  std::mt19937 gen(3);
-  std::vector<SampleJob> jobs;
-  for (int j = 0; j < 5; ++j) {
-    SampleJob job;
-    job.scene = testing::RandomScene(gen, 2 * j, {50.0 * j, 10.0 * j});
-    job.num_samples = 3 + j;
-    job.seed = 40 + j;
-    job.sampler = j % 2 ? SamplerSpec{SamplerKind::kDdim, 10 + 5 * j} : SamplerSpec{SamplerKind::kDdim, 50};
-    jobs.push_back(job);
-  }
-  auto mixed = engine->Run(jobs, 7), wide = engine->Run(jobs, 64), threaded = engine->Run(jobs, 64, 2);
-  ASSERT_TRUE(mixed.ok() && wide.ok() && threaded.ok());
-  for (size_t j = 0; j < jobs.size(); ++j) {
-    auto alone = engine->Run({jobs[j]}, 1);
-    ASSERT_TRUE(alone.ok());
-    for (size_t s = 0; s < (*alone)[0].samples.size(); ++s)
-      for (const auto* other : {&*mixed, &*wide, &*threaded}) {
-        const auto& a = (*alone)[0].samples[s];
-        const auto& b = (*other)[j].samples[s];
-        ASSERT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(Point) * a.size())) << "job " << j << " sample " << s;
-      }
-  }
+  testing::ExpectSamplesBitIdenticalAloneAndInMixedBatches(*engine);
 }
 
 TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
@@ -153,18 +131,7 @@ TEST(PrecisionTest, Bf16DiffusionStepDoesNotAllocate) {
   auto engine = LoadShipped(Precision::kBf16);
   ASSERT_NE(engine, nullptr);
   ASSERT_EQ(engine->precision(), Precision::kBf16);
-  std::mt19937 gen(9);
-  auto ctx = engine->Encode(testing::RandomScene(gen, 6));
-  ASSERT_TRUE(ctx.ok());
-  Schedule ddim = *DdimSchedule(engine->config(), 20);
-  DiffusionBatch batch(engine->params(), 60, 2, engine->bf16_weights());
-  for (int i = 0; i < 60; ++i) batch.Add({&*ctx, &ddim, 1, static_cast<uint64_t>(i), nullptr, 0});
-  batch.Step();
-  EXPECT_EQ(testing::MallocsDuring([&] {
-              for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
-            }),
-            0);
-  EXPECT_EQ(batch.finished().size(), 60u);
+  EXPECT_EQ(testing::MallocsDuringDiffusionSteps(*engine), 0u);
 }
 
 // Tolerance: bf16 keeps 8 significant bits, a relative rounding of at most 2^-9 = 0.2 % per

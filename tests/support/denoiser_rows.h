@@ -1,6 +1,7 @@
 // Shared by the reduced-precision tests (precision_test for bf16, int8_test): rows of the
 // denoiser on the shipped weights, one Denoiser call over them, how far one precision's output
-// departs from another's, and a capture of spdlog's default logger.
+// departs from another's, the batching and allocation checks every precision must pass, and a
+// capture of spdlog's default logger.
 #pragma once
 
 #include <algorithm>
@@ -13,10 +14,12 @@
 #include <vector>
 
 #include "equidiff/denoiser.h"
+#include "equidiff/diffusion_batch.h"
 #include "equidiff/engine.h"
 #include "gtest/gtest.h"
 #include "spdlog/sinks/ostream_sink.h"
 #include "spdlog/spdlog.h"
+#include "support/malloc_counter.h"
 #include "support/test_scenes.h"
 
 namespace equidiff::testing {
@@ -89,6 +92,50 @@ inline Departure MeasureDeparture(const Rows& ref, const Rows& got) {
   out.p999 = abs_diffs[static_cast<size_t>(0.999 * (abs_diffs.size() - 1))] / rms;
   for (double& b : out.worst_by_step) b /= rms;
   return out;
+}
+
+// Whole samples of five scenes, DDIM of several step counts, alone, with 7 or 64 rows in flight
+// and on 2 threads: the same bits.
+inline void ExpectSamplesBitIdenticalAloneAndInMixedBatches(const Engine& engine) {
+  std::mt19937 gen(3);
+  std::vector<SampleJob> jobs;
+  for (int j = 0; j < 5; ++j) {
+    SampleJob job;
+    job.scene = RandomScene(gen, 2 * j, {50.0 * j, 10.0 * j});
+    job.num_samples = 3 + j;
+    job.seed = 40 + j;
+    job.sampler = j % 2 ? SamplerSpec{SamplerKind::kDdim, 10 + 5 * j} : SamplerSpec{SamplerKind::kDdim, 50};
+    jobs.push_back(job);
+  }
+  auto mixed = engine.Run(jobs, 7), wide = engine.Run(jobs, 64), threaded = engine.Run(jobs, 64, 2);
+  ASSERT_TRUE(mixed.ok() && wide.ok() && threaded.ok());
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    auto alone = engine.Run({jobs[j]}, 1);
+    ASSERT_TRUE(alone.ok());
+    for (size_t s = 0; s < (*alone)[0].samples.size(); ++s)
+      for (const auto* other : {&*mixed, &*wide, &*threaded}) {
+        const auto& a = (*alone)[0].samples[s];
+        const auto& b = (*other)[j].samples[s];
+        ASSERT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(Point) * a.size())) << "job " << j << " sample " << s;
+      }
+  }
+}
+
+// mallocs during the steps after the first of a 60-row DDIM-20 batch at the engine's precision
+// (the test target links with -Wl,--wrap=malloc).
+inline size_t MallocsDuringDiffusionSteps(const Engine& engine) {
+  std::mt19937 gen(9);
+  auto ctx = engine.Encode(RandomScene(gen, 6));
+  EXPECT_TRUE(ctx.ok());
+  Schedule ddim = *DdimSchedule(engine.config(), 20);
+  DiffusionBatch batch(engine.params(), 60, 2, engine.bf16_weights());
+  for (int i = 0; i < 60; ++i) batch.Add({&*ctx, &ddim, 1, static_cast<uint64_t>(i), nullptr, 0});
+  batch.Step();
+  const size_t mallocs = MallocsDuring([&] {
+    for (int i = 1; i < ddim.iterations(); ++i) batch.Step();
+  });
+  EXPECT_EQ(batch.finished().size(), 60u);
+  return mallocs;
 }
 
 // Captures what spdlog's default logger writes while alive.
