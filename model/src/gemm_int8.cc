@@ -30,41 +30,49 @@ T* AlignedZeros(size_t count) {
   return p;
 }
 
-// B's columns [0, n) -> codes (column j at xq + j * ColumnStride(k)) and scales[j]. Masked loads
-// read zeros past k, which quantise to the zero code 128 (W's padding is zero anyway).
+// Int8ColumnMax, vectorised: a maximum is exact in any order, so the two agree bit for bit.
+EQUIDIFF_VNNI_TARGET float ColumnMax(const float* col, int k) {
+  __m512 lanes = _mm512_setzero_ps();
+  for (int e = 0; e < k; e += kLanes) {
+    const int left = k - e;
+    const __mmask16 mask = left >= kLanes ? 0xFFFF : static_cast<__mmask16>((1u << left) - 1);
+    lanes = _mm512_maskz_max_ps(0xFFFF, lanes, _mm512_abs_ps(_mm512_maskz_loadu_ps(mask, col + e)));
+  }
+  alignas(64) float lane[kLanes];
+  _mm512_store_ps(lane, lanes);
+  return *std::max_element(lane, lane + kLanes);
+}
+
+// One column's codes, 16 at a time over the column's whole stride: masked loads read zeros past
+// k, which quantise to the zero code 128 (W's padding is zero anyway). cvtps rounds to nearest
+// even (the default MXCSR), as Int8Code's nearbyint.
+EQUIDIFF_VNNI_TARGET void WriteCodes(const float* col, int k, float max_abs, int stride, uint8_t* dst) {
+  const __m512 inv = _mm512_set1_ps(max_abs > 0.0f ? 127.0f / max_abs : 0.0f);
+  const __m512i offset = _mm512_set1_epi32(128);
+  for (int e = 0; e < stride * 4; e += kLanes) {
+    const int left = k - e;
+    const __mmask16 mask = left >= kLanes ? 0xFFFF : left > 0 ? static_cast<__mmask16>((1u << left) - 1) : 0;
+    const __m512 scaled = _mm512_mul_ps(_mm512_maskz_loadu_ps(mask, col + e), inv);
+    const __m512i code = _mm512_add_epi32(_mm512_maskz_cvtps_epi32(0xFFFF, scaled), offset);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + e), _mm512_maskz_cvtepi32_epi8(0xFFFF, code));
+  }
+}
+
+// B's columns [0, n) -> codes (column j at xq + j * ColumnStride(k)) and scales[j].
 EQUIDIFF_VNNI_TARGET void QuantizeColumns(const float* b, int ldb, int k, int n, uint32_t* xq, float* scales) {
   const int stride = ColumnStride(k);
   for (int j = 0; j < n; ++j) {
     const float* col = b + static_cast<long>(j) * ldb;
-    // Int8ColumnMax, vectorised: a maximum is exact in any order.
-    __m512 lanes = _mm512_setzero_ps();
-    for (int e = 0; e < k; e += kLanes) {
-      const int left = k - e;
-      const __mmask16 mask = left >= kLanes ? 0xFFFF : static_cast<__mmask16>((1u << left) - 1);
-      lanes = _mm512_maskz_max_ps(0xFFFF, lanes, _mm512_abs_ps(_mm512_maskz_loadu_ps(mask, col + e)));
-    }
-    alignas(64) float lane[kLanes];
-    _mm512_store_ps(lane, lanes);
-    const float mx = *std::max_element(lane, lane + kLanes);
-    scales[j] = mx / 127.0f;
-    const __m512 inv = _mm512_set1_ps(mx > 0.0f ? 127.0f / mx : 0.0f);
-    const __m512i offset = _mm512_set1_epi32(128);
-    auto* dst = reinterpret_cast<uint8_t*>(xq + static_cast<long>(j) * stride);
-    for (int e = 0; e < stride * 4; e += kLanes) {
-      const int left = k - e;
-      const __mmask16 mask = left >= kLanes ? 0xFFFF : left > 0 ? static_cast<__mmask16>((1u << left) - 1) : 0;
-      // cvtps rounds to nearest even (the default MXCSR), as Int8Code's nearbyint.
-      const __m512 scaled = _mm512_mul_ps(_mm512_maskz_loadu_ps(mask, col + e), inv);
-      const __m512i code = _mm512_add_epi32(_mm512_maskz_cvtps_epi32(0xFFFF, scaled), offset);
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + e), _mm512_maskz_cvtepi32_epi8(0xFFFF, code));
-    }
+    const float max_abs = ColumnMax(col, k);
+    scales[j] = max_abs / 127.0f;
+    WriteCodes(col, k, max_abs, stride, reinterpret_cast<uint8_t*>(xq + static_cast<long>(j) * stride));
   }
 }
 
 // The full register block, 4 tiles x 6 columns, written out: 24 accumulators (zmm0-23), 4 weight
 // registers, 1 broadcast. GCC 12 compiles the intrinsic loop of Block with a register copy per
-// vpdpbusd at this size, which cost the kernel a third of its rate. sums[(4 j + r) * 16 ..]
-// receive the accumulators: exact integer sums, as the loop's. quads >= 1.
+// vpdpbusd at this size and spills the accumulators, under half this block's rate (docs/int8.md).
+// sums[(4 j + r) * 16 ..] receive the accumulators: exact integer sums, as the loop's. quads >= 1.
 EQUIDIFF_VNNI_TARGET void Quads4x6(const uint32_t* wp, int weight_stride, const uint32_t* xq, int stride, int quads,
                                    int32_t* sums) {
   const uint32_t* x3 = xq + 3 * stride;
@@ -161,7 +169,10 @@ EQUIDIFF_VNNI_TARGET void Quads4x6(const uint32_t* wp, int weight_stride, const 
       "vmovdqa64 %%zmm23, 1472(%[out])\n"
       : [w] "+r"(wp), [x0] "+r"(xq), [x3] "+r"(x3), [n] "+r"(n)
       : [ws] "r"(wstep), [xs] "r"(xstep), [out] "r"(sums)
-      : "memory", "cc", "xmm0", "xmm1", "xmm2", "xmm3", "xmm4", "xmm5", "xmm6", "xmm7", "xmm8", "xmm9", "xmm10", "xmm11", "xmm12", "xmm13", "xmm14", "xmm15", "xmm16", "xmm17", "xmm18", "xmm19", "xmm20", "xmm21", "xmm22", "xmm23", "xmm24", "xmm25", "xmm26", "xmm27", "xmm28");
+      : "memory", "cc",
+        "xmm0", "xmm1", "xmm2", "xmm3", "xmm4", "xmm5", "xmm6", "xmm7", "xmm8", "xmm9", "xmm10", "xmm11",
+        "xmm12", "xmm13", "xmm14", "xmm15", "xmm16", "xmm17", "xmm18", "xmm19", "xmm20", "xmm21", "xmm22",
+        "xmm23", "xmm24", "xmm25", "xmm26", "xmm27", "xmm28");
 }
 
 // C rows [row0, row0 + 16 R) for N columns (C column j at c + j * ldc, its codes at xq + j *
@@ -194,8 +205,8 @@ EQUIDIFF_VNNI_TARGET inline void Block(const PackedInt8& w, const uint32_t* xq, 
     const __m512 ws = _mm512_load_ps(w.scales() + row0 + kLanes * r);
     const int left = w.rows() - (row0 + kLanes * r);
     for (int j = 0; j < N; ++j) {
-      const __m512 v = _mm512_mul_ps(_mm512_mul_ps(_mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc[r][j], off)), ws),
-                                     _mm512_set1_ps(xs[j]));
+      const __m512 sum = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc[r][j], off));  // exact below 2^24
+      const __m512 v = _mm512_mul_ps(_mm512_mul_ps(sum, ws), _mm512_set1_ps(xs[j]));
       float* dst = c + static_cast<long>(j) * ldc + row0 + kLanes * r;
       if (left >= kLanes) _mm512_storeu_ps(dst, v);
       else if (left > 0) _mm512_mask_storeu_ps(dst, static_cast<__mmask16>((1u << left) - 1), v);
@@ -232,7 +243,8 @@ EQUIDIFF_VNNI_TARGET void Pass(const PackedInt8& w, const uint32_t* xq, int stri
 
 void PackedInt8::Free::operator()(void* p) const { std::free(p); }
 
-PackedInt8::PackedInt8(const float* w, int ldw, int m, int k) : m_(m), k_(k), m_pad_((m + kLanes - 1) / kLanes * kLanes) {
+PackedInt8::PackedInt8(const float* w, int ldw, int m, int k)
+    : m_(m), k_(k), m_pad_((m + kLanes - 1) / kLanes * kLanes) {
   data_.reset(AlignedZeros<uint32_t>(static_cast<size_t>(quads()) * m_pad_));
   scales_.reset(AlignedZeros<float>(m_pad_));
   offsets_.reset(AlignedZeros<int32_t>(m_pad_));
