@@ -3,9 +3,9 @@
 # name of their own, reads the test parts once with the new weights, writes the shipped weights
 # and their card, and measures what the docs report of every shipped model (docs/training.md,
 # "How the shipped weights were made"): DDPM-200 and DDIM-20 test ratios, the rotated test,
-# the bf16 denoiser check of precision_test (which stops the script if it fails), bf16 against
-# fp32 over two noise seeds, the simulated test. The prose in docs/ is edited by
-# hand from what it prints.
+# the bf16 and int8 denoiser checks of precision_test and int8_test (which stop the script if
+# they fail), bf16 against fp32 over two noise seeds, the simulated test. The prose in docs/ is
+# edited by hand from what it prints.
 # usage: training/tools/ship_measurements.sh CANDIDATE.safetensors OLD_PREFIX
 #   OLD_PREFIX names the results of the model shipped until now (e.g. nonoise54k), so that
 #   docs/results/protocol/shipped_* can be rewritten without losing them.
@@ -38,6 +38,14 @@ step "bf16 denoiser against fp32 on the new weights (precision_test)"
 # Weights-dependent: run 15's weights failed it on one input, so it gates the rest.
 if ! ./build/tests/precision_test --gtest_filter='PrecisionTest.Bf16DenoiserOutputIsCloseToFp32OnTheShippedWeights'; then
   echo "the bf16 check fails on these weights: not shippable as they are" \
+       "(undo: git checkout model/weights docs/results/protocol, then remove $protocol/${old}_*)" >&2
+  exit 1
+fi
+
+step "int8 denoiser against fp32 on the new weights (int8_test)"
+# The same gate for --precision int8 (docs/int8.md): the test suite checks it on the shipped weights.
+if ! ./build/tests/int8_test --gtest_filter='Int8Test.DenoiserOutputIsCloseToFp32OnTheShippedWeights'; then
+  echo "the int8 check fails on these weights: not shippable as they are" \
        "(undo: git checkout model/weights docs/results/protocol, then remove $protocol/${old}_*)" >&2
   exit 1
 fi
