@@ -24,6 +24,7 @@ configs=(
   "fp32, every CPU, the earlier 2 ms queue delay|--precision fp32 --max_queue_delay_ms 2"
   "fp32, one thread|--precision fp32 --compute_threads 1 --step_threads 1"
   "bf16, one thread|--compute_threads 1 --step_threads 1"
+  "int8, every CPU|--precision int8"
 )
 for r in $(seq 1 "$repeat"); do
   for i in "${!configs[@]}"; do
