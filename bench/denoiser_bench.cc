@@ -117,14 +117,18 @@ int main(int argc, char** argv) {
   }
   std::vector<const Engine*> engines = {engine->get()};
   // Asked only where it can run: the fallback's warning would land on stdout among the JSON lines.
-  absl::StatusOr<std::unique_ptr<Engine>> bf16 = absl::UnavailableError("no AVX512-BF16");
-  if (Bf16Available()) bf16 = Engine::Load(argv[1], {Precision::kBf16});
-  if (bf16.ok() && (*bf16)->precision() == Precision::kBf16) engines.push_back(bf16->get());
-  else std::fprintf(stderr, "bf16 not available here: fp32 rows only\n");
-  absl::StatusOr<std::unique_ptr<Engine>> int8 = absl::UnavailableError("no AVX512-VNNI");
-  if (Int8Available()) int8 = Engine::Load(argv[1], {Precision::kInt8});
-  if (int8.ok() && (*int8)->precision() == Precision::kInt8) engines.push_back(int8->get());
-  else std::fprintf(stderr, "int8 not available here: no int8 rows\n");
+  std::vector<std::unique_ptr<Engine>> reduced;  // bf16 and int8 engines, where this CPU runs them
+  for (auto [p, available] :
+       {std::pair{Precision::kBf16, Bf16Available()}, std::pair{Precision::kInt8, Int8Available()}}) {
+    absl::StatusOr<std::unique_ptr<Engine>> e = absl::UnavailableError("not on this CPU");
+    if (available) e = Engine::Load(argv[1], {p});
+    if (e.ok() && (*e)->precision() == p) {
+      engines.push_back(e->get());
+      reduced.push_back(std::move(*e));
+    } else {
+      std::fprintf(stderr, "%s not available here: no %s rows\n", PrecisionName(p), PrecisionName(p));
+    }
+  }
   const ModelConfig& cfg = (*engine)->config();
   const double peak = GemmPeak();
   const int cores = static_cast<int>(std::thread::hardware_concurrency());

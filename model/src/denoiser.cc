@@ -39,7 +39,7 @@ std::unique_ptr<const Bf16DenoiserWeights> Bf16DenoiserWeights::Pack(const Model
     w->blocks.push_back({PackMatrix<PackedBf16>(b.w_qkz), PackMatrix<PackedBf16>(b.w_o), PackMatrix<PackedBf16>(b.w_1u),
                          PackMatrix<PackedBf16>(b.w_2)});
     // The lift (C x 39) and the output map (25 x C) stay bf16: they carry under 1 % of the
-    // multiply-adds, and quantising their mixed-scale inputs doubled int8's error (docs/precision.md).
+    // multiply-adds, and quantising their mixed-scale inputs tripled int8's error (docs/int8.md).
     if (with_int8)
       w->int8_blocks.push_back({PackMatrix<PackedInt8>(b.w_qkz), PackMatrix<PackedInt8>(b.w_o),
                                 PackMatrix<PackedInt8>(b.w_1u), PackMatrix<PackedInt8>(b.w_2)});

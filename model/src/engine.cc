@@ -29,11 +29,16 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
   if (!params.ok()) return params.status();
   auto engine = std::unique_ptr<Engine>(new Engine());
   engine->params_ = std::move(*params);
-  engine->precision_ = ResolvePrecision(options.precision);
-  if (engine->precision_ != Precision::kFp32)
-    engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_, engine->precision_ == Precision::kInt8);
+  const Precision precision = ResolvePrecision(options.precision);
+  if (precision != Precision::kFp32)
+    engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_, precision == Precision::kInt8);
   engine->metadata_ = std::move(file.metadata);
   return engine;
+}
+
+Precision Engine::precision() const {
+  if (!bf16_) return Precision::kFp32;
+  return bf16_->int8_blocks.empty() ? Precision::kBf16 : Precision::kInt8;
 }
 
 absl::StatusOr<Schedule> Engine::MakeSchedule(const SamplerSpec& spec) const {

@@ -63,7 +63,7 @@ class Engine {
   const ModelConfig& config() const { return params_.config; }
   const ModelParams& params() const { return params_; }
   // The precision this engine runs, after the fallback.
-  Precision precision() const { return precision_; }
+  Precision precision() const;
   // For every DiffusionBatch made from this engine (nullptr for fp32; with int8_blocks for
   // int8): DiffusionBatch(params(), rows, threads, bf16_weights()) runs at precision().
   const Bf16DenoiserWeights* bf16_weights() const { return bf16_.get(); }
@@ -88,7 +88,6 @@ class Engine {
   void PackTokens(SceneContext& ctx) const;  // a bf16 engine's tokens for its attention products
 
   ModelParams params_;
-  Precision precision_ = Precision::kFp32;
   std::unique_ptr<const Bf16DenoiserWeights> bf16_;  // packed once, shared by every batch
   std::map<std::string, std::string> metadata_;
 };
