@@ -16,11 +16,13 @@ def make_schedule(cfg, sampler="ddpm", steps=None):
 
 @torch.inference_mode()
 def sample(model, target, nbr_pos, nbr_len, num_samples, seed, sched, snapshots=None,
-           noise_rotation=None):
+           noise_rotation=None, x0_estimates=None):
     """-> world positions (B, num_samples, T_f, 2). Sample i of scene b uses the noise stream
     (seed + b, i). `snapshots`, if a list, receives x after every iteration (R, T_f, 2).
     `noise_rotation` (2x2, or (B, 2, 2) per scene), if given, rotates every noise draw z -> z R:
-    the equivariance tests' way to feed a rotated scene the rotated noise."""
+    the equivariance tests' way to feed a rotated scene the rotated noise. `x0_estimates`, if a
+    list, receives every iteration's estimate of the clean future as world positions (B,
+    num_samples, T_f, 2): x0_hat = (x_k - sqrt(1 - abar_k) eps_hat) / sqrt(abar_k)."""
     cfg = model.cfg
     b = target.shape[0]
     ctx = model.encode(target, nbr_pos, nbr_len)
@@ -38,10 +40,16 @@ def sample(model, target, nbr_pos, nbr_len, num_samples, seed, sched, snapshots=
         # One 2x2 for every scene, or (B, 2, 2): one per scene (the rotated evaluation).
         return z @ (noise_rotation[rows] if noise_rotation.dim() == 3 else noise_rotation)
 
+    abars = schedule.alpha_bars(cfg)
     x = draw(0)
     for it, k in enumerate(sched.timesteps):
         kk = torch.full((x.shape[0],), int(k), dtype=torch.long)
         eps = model.denoise(x, kk, rctx)
+        if x0_estimates is not None:
+            abar = float(abars[k])
+            x0 = (x.double() - np.sqrt(1 - abar) * eps.double()) / np.sqrt(abar)
+            x0_estimates.append(model.to_positions(x0.float(), target[rows, -1], rctx["last_offset"])
+                                .reshape(b, num_samples, cfg.future_len, 2))
         x = float(sched.a[it]) * x + float(sched.b[it]) * eps
         if sched.sigma[it] > 0:
             x = x + float(sched.sigma[it]) * draw(it + 1)

@@ -3,7 +3,7 @@ after the last iteration is that final sample (the last DDIM update returns x0_h
 import numpy as np
 import torch
 
-from equidiff import sampler, schedule
+from equidiff import sampler
 from equidiff.model import EquiDiff
 from tools.make_parity_fixture import fixture_config, make_scenes, pad, randomise
 from tools.posterior_mean_probe import SAMPLES, probe_batch
@@ -24,9 +24,8 @@ def make_case(seed=7):
 def test_final_mean_is_the_samplers_and_the_last_ddim_x0_hat_equals_it():
     model, t, p, l, fut = make_case()
     sched = sampler.make_schedule(model.cfg, "ddim", 5)
-    seeds = np.arange(len(t)) + 3
     with torch.inference_mode():
-        per_iteration, final, cv = probe_batch(model, sched, schedule.alpha_bars(model.cfg), t, p, l, fut, seeds)
+        per_iteration, final, cv = probe_batch(model, sched, t, p, l, fut, 3)
         pos = sampler.sample(model, t, p, l, SAMPLES, 3, sched)  # scene b uses stream seed 3 + b
     want = ((pos.mean(1) - fut)[:, (4, 9, 14, 19, 24)] ** 2).sum(-1).sum(0).numpy()
     np.testing.assert_allclose(final, want, rtol=1e-5)

@@ -1,17 +1,16 @@
 """Could a better estimate of the model's mean beat the mean of the 20 final samples?
 
 At each sampler iteration the denoiser's output gives every chain an estimate of the clean future,
-x0_hat = (x_k - sqrt(1 - abar_k) eps_hat) / sqrt(abar_k). Averaging those over the 20 chains is a
-Rao-Blackwellised estimate of the mean: less sampling noise than the final samples' average, but
-only as good as the network is at that noise level. This prints, on a validation part, the RMSE
-ratio to CV of the final mean of 20 and of the x0_hat mean after each iteration (the test parts
-are not read: docs/evaluation.md, "What the evidence says").
+x0_hat = (x_k - sqrt(1 - abar_k) eps_hat) / sqrt(abar_k) (sampler.sample's x0_estimates). Averaging
+those over the 20 chains is a Rao-Blackwellised estimate of the mean: less sampling noise than the
+final samples' average, but only as good as the network is at that noise level. This prints, on a
+validation part, the RMSE ratio to CV of the final mean of 20 and of the x0_hat mean after each
+iteration (the test parts are not read: docs/evaluation.md, "What the evidence says").
 
 usage: /usr/bin/python3 training/tools/posterior_mean_probe.py WEIGHTS DATA [--scenes 500]
            [--sampler ddim --ddim_steps 20]
 """
 import argparse
-import math
 import os
 import sys
 
@@ -19,8 +18,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from equidiff import noise, sampler, schedule, weights  # noqa: E402
-from equidiff.dataset import SceneDataset                # noqa: E402
+from equidiff import sampler, weights   # noqa: E402
+from equidiff.dataset import SceneDataset  # noqa: E402
 
 HORIZONS = (4, 9, 14, 19, 24)  # 1..5 s at 0.2 s steps
 SAMPLES = 20
@@ -31,34 +30,15 @@ def squared_errors(pos, truth):
     return ((pos - truth)[:, HORIZONS] ** 2).sum(-1).sum(0).numpy()
 
 
-def probe_batch(model, sched, abar, t, p, l, fut, seeds):
-    """-> (per-iteration x0_hat-mean errors (I, 5), final-mean errors (5,), CV errors (5,))."""
-    cfg = model.cfg
-    b = t.shape[0]
-    ctx = model.encode(t, p, l)
-    rows = torch.arange(b).repeat_interleave(SAMPLES)
-    sample_idx = np.tile(np.arange(SAMPLES), b)
-    row_seeds = seeds[rows.numpy()]
-    rctx = model.select(ctx, rows)
-    dims = 2 * cfg.future_len
-
-    def draw(iteration):  # the evaluator's noise streams (sampler.sample's)
-        z = np.stack([noise.normals(s, i, iteration, dims) for s, i in zip(row_seeds, sample_idx)])
-        return torch.from_numpy(z).reshape(-1, cfg.future_len, 2)
-
-    now, last = t[rows, -1], rctx["last_offset"]
-    mean_of = lambda x0: model.to_positions(x0, now, last).reshape(b, SAMPLES, -1, 2).mean(1)
-    x, per_iteration = draw(0), []
-    for it, k in enumerate(sched.timesteps):
-        eps = model.denoise(x, torch.full((x.shape[0],), int(k), dtype=torch.long), rctx)
-        x0_hat = (x.double() - math.sqrt(1 - abar[k]) * eps.double()) / math.sqrt(abar[k])
-        per_iteration.append(squared_errors(mean_of(x0_hat.float()), fut))
-        x = float(sched.a[it]) * x + float(sched.b[it]) * eps
-        if sched.sigma[it] > 0:
-            x = x + float(sched.sigma[it]) * draw(it + 1)
-    steps = torch.arange(1, cfg.future_len + 1).view(1, -1, 1)
+def probe_batch(model, sched, t, p, l, fut, seed):
+    """-> (per-iteration x0_hat-mean errors (I, 5), final-mean errors (5,), CV errors (5,)); scene b
+    of the batch uses noise stream seed + b, as sampler.sample."""
+    estimates = []
+    final = sampler.sample(model, t, p, l, SAMPLES, seed, sched, x0_estimates=estimates)
+    per_iteration = np.stack([squared_errors(e.mean(1), fut) for e in estimates])
+    steps = torch.arange(1, model.cfg.future_len + 1).view(1, -1, 1)
     cv = t[:, -1].unsqueeze(1) + (t[:, -1] - t[:, -2]).unsqueeze(1) * steps
-    return np.stack(per_iteration), squared_errors(mean_of(x), fut), squared_errors(cv, fut)
+    return per_iteration, squared_errors(final.mean(1), fut), squared_errors(cv, fut)
 
 
 def main():
@@ -76,15 +56,13 @@ def main():
     n = min(a.scenes, len(ds))
     idx = torch.tensor([i * len(ds) // n for i in range(n)])  # evenly spread, as equidiff_eval
     sched = sampler.make_schedule(model.cfg, a.sampler, a.ddim_steps)
-    abar = schedule.alpha_bars(model.cfg)
     totals = None
-    with torch.inference_mode():
-        for start in range(0, n, 16):
-            b = idx[start:start + 16]
-            t, p, l, fut = ds.batch(b)
-            part = probe_batch(model, sched, abar, t, p, l, fut, a.seed + b.numpy())
-            totals = part if totals is None else tuple(x + y for x, y in zip(totals, part))
-            print(f"{start + len(b)} / {n} scenes", file=sys.stderr, flush=True)
+    for start in range(0, n, 16):
+        b = idx[start:start + 16]
+        t, p, l, fut = ds.batch(b)
+        part = probe_batch(model, sched, t, p, l, fut, a.seed + start)
+        totals = part if totals is None else tuple(x + y for x, y in zip(totals, part))
+        print(f"{start + len(b)} / {n} scenes", file=sys.stderr, flush=True)
     per_iteration, final, cv = (np.sqrt(x / n) for x in totals)
     print(f"{os.path.basename(a.data)}, {n} scenes, {a.sampler}{a.ddim_steps if a.sampler == 'ddim' else ''}, "
           f"mean of {SAMPLES}: RMSE ratio to CV at 1 / 2 / 3 / 4 / 5 s\n")
