@@ -163,6 +163,14 @@ def parse_args():
     return ap.parse_args()
 
 
+def missing_init_message(path):
+    """Why a config's init weights are absent: experiment checkpoints (training/checkpoints/) are
+    not kept in the repository; docs/training.md#re-making-a-checkpoint says how to make one."""
+    return (f"init weights {path} not found. Experiment checkpoints are not in the repository: re-make it "
+            f"with the config that produced it (docs/training.md#re-making-a-checkpoint), or set \"init\" to "
+            f"the shipped weights, model/weights/equidiff-us101.safetensors")
+
+
 def build_model(conf, train):
     """-> (model, metadata of the weights it starts from)."""
     if conf.get("init"):
@@ -187,6 +195,8 @@ def main():
     rt = distributed.start(args.device, args.precision)
     with open(args.config) as f:
         conf = json.load(f)
+    if conf.get("init") and not os.path.exists(conf["init"]):
+        raise SystemExit(missing_init_message(conf["init"]))   # before any data is read
     if rt.is_main:
         os.makedirs(args.out, exist_ok=True)
     distributed.barrier(rt)
