@@ -9,7 +9,8 @@ py=/usr/bin/python3
 out=$build/bench
 mkdir -p "$out"
 cmake --build "$build" --target build_dataset -j"$(nproc)" >/dev/null
-real=../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt
+ngsim=$([ -f data/real/us101-trajectories-0750am-0805am-subset.txt ] && echo data/real || echo ../shared/data/ngsim)  # scripts/get-data.sh puts the files in data/real/
+real=$ngsim/us101-trajectories-0750am-0805am-subset.txt
 sim=$out/sim15/us101-test.txt
 if [ ! -f "$sim" ]; then
   echo "simulating 15 recorded minutes of the US-101-like site (test seed)..." >&2

@@ -13,7 +13,8 @@ threads=${THREADS:-$(nproc)}
 out=build/bench
 mkdir -p "$out"
 cmake --build build -j"$(nproc)" --target equidiff_server equidiff_client equidiff_eval_tool build_dataset >/dev/null
-[ -f "$data" ] || ./build/data/build_dataset --out build/datasets --name us101 ../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt
+ngsim=$([ -f data/real/us101-trajectories-0750am-0805am-subset.txt ] && echo data/real || echo ../shared/data/ngsim)  # scripts/get-data.sh puts the files in data/real/
+[ -f "$data" ] || ./build/data/build_dataset --out build/datasets --name us101 "$ngsim/us101-trajectories-0750am-0805am-subset.txt"
 port=50577
 source bench/lib.sh
 trap 'kill ${srv:-} 2>/dev/null || true' EXIT

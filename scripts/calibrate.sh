@@ -6,7 +6,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=/usr/bin/python3
-real=../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt
+ngsim=$([ -f data/real/us101-trajectories-0750am-0805am-subset.txt ] && echo data/real || echo ../shared/data/ngsim)  # scripts/get-data.sh puts the files in data/real/
+real=$ngsim/us101-trajectories-0750am-0805am-subset.txt
 [ -f build/datasets/us101-train.safetensors ] || ./build/data/build_dataset --out build/datasets --name us101 "$real"
 args=()
 for run in us101-train us101-val us101-test i80-train i80-val i80-test; do

@@ -10,7 +10,8 @@ out=docs/results
 mkdir -p "$out"
 cmake --build build -j"$(nproc)" --target equidiff_eval_tool build_dataset >/dev/null
 data=build/datasets/us101-test.safetensors
-[ -f "$data" ] || ./build/data/build_dataset --out build/datasets --name us101 ../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt
+ngsim=$([ -f data/real/us101-trajectories-0750am-0805am-subset.txt ] && echo data/real || echo ../shared/data/ngsim)  # scripts/get-data.sh puts the files in data/real/
+[ -f "$data" ] || ./build/data/build_dataset --out build/datasets --name us101 "$ngsim/us101-trajectories-0750am-0805am-subset.txt"
 E="./build/eval/equidiff_eval --weights $weights --data $data --max_scenes $scenes --threads ${EVAL_THREADS:-$(nproc)}"
 $E --json $out/real_test_ddpm.json
 $E --rotate --json $out/real_test_ddpm_rotated.json

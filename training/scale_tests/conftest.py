@@ -13,8 +13,11 @@ PYTHON = "/usr/bin/python3"
 
 
 def subset_path():
-    return os.environ.get("EQUIDIFF_NGSIM_SUBSET", os.path.join(
-        REPO, "..", "shared", "data", "ngsim", "us101-trajectories-0750am-0805am-subset.txt"))
+    """EQUIDIFF_NGSIM_SUBSET, else data/real/ (scripts/get-data.sh), else ../shared/data/ngsim."""
+    name = "us101-trajectories-0750am-0805am-subset.txt"
+    fetched = os.path.join(REPO, "data", "real", name)
+    default = fetched if os.path.exists(fetched) else os.path.join(REPO, "..", "shared", "data", "ngsim", name)
+    return os.environ.get("EQUIDIFF_NGSIM_SUBSET", default)
 
 
 def build_dir():
