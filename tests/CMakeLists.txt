@@ -225,3 +225,37 @@ endif()
 if(EQUIDIFF_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# ---- Issue 29: repository hygiene and the real data (docs/testing.md, docs/data.md) ----
+# No git-tracked file over 5 MiB outside model/weights/ (skipped outside a git checkout).
+if(DEBIAN_PYTHON)
+  add_test(NAME repo_hygiene_test COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/repo_hygiene_test.py ${CMAKE_SOURCE_DIR})
+  set_tests_properties(repo_hygiene_test PROPERTIES SKIP_RETURN_CODE 77)
+endif()
+# scripts/get-data.sh --from the shared mirror into a temporary folder, and a corrupted mirror
+# file refused with a checksum error (skipped where the mirror is absent).
+add_test(NAME get_data_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/get_data_test.sh ${CMAKE_SOURCE_DIR}/../shared/data/ngsim)
+set_tests_properties(get_data_test PROPERTIES SKIP_RETURN_CODE 77)
+# The real files are looked for in data/real/ (scripts/get-data.sh) first, then in
+# ../shared/data/ngsim: while EQUIDIFF_NGSIM_SUBSET has its default and data/real/ holds the
+# subset, the data tests above are pointed there (their compile definition and environment).
+set(equidiff_shared_subset "${CMAKE_SOURCE_DIR}/../shared/data/ngsim/us101-trajectories-0750am-0805am-subset.txt")
+set(equidiff_fetched_subset "${CMAKE_SOURCE_DIR}/data/real/us101-trajectories-0750am-0805am-subset.txt")
+if(EQUIDIFF_NGSIM_SUBSET STREQUAL equidiff_shared_subset AND EXISTS "${equidiff_fetched_subset}")
+  foreach(t ngsim_reader_test sample_builder_test)
+    if(TARGET ${t})
+      get_target_property(defs ${t} COMPILE_DEFINITIONS)
+      string(REPLACE "${equidiff_shared_subset}" "${equidiff_fetched_subset}" defs "${defs}")
+      set_target_properties(${t} PROPERTIES COMPILE_DEFINITIONS "${defs}")
+    endif()
+  endforeach()
+  foreach(t eval_tool_test training_scale_tests)
+    if(TEST ${t})
+      get_test_property(${t} ENVIRONMENT env)
+      string(REPLACE "${equidiff_shared_subset}" "${equidiff_fetched_subset}" env "${env}")
+      set_tests_properties(${t} PROPERTIES ENVIRONMENT "${env}")
+    endif()
+  endforeach()
+  message(STATUS "Real NGSIM files: ${CMAKE_SOURCE_DIR}/data/real (scripts/get-data.sh)")
+endif()
+# ---- end issue 29 ----
