@@ -259,3 +259,12 @@ if(EQUIDIFF_NGSIM_SUBSET STREQUAL equidiff_shared_subset AND EXISTS "${equidiff_
   message(STATUS "Real NGSIM files: ${CMAKE_SOURCE_DIR}/data/real (scripts/get-data.sh)")
 endif()
 # ---- end issue 29 ----
+
+# --- readme_numbers_test (docs: issue 29) ---
+# Every result number in README.md appears in the result file named by its
+# <!-- source: FILE --> marker (tests/readme_numbers_test.py).
+if(DEBIAN_PYTHON)
+  add_test(NAME readme_numbers_test
+    COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/readme_numbers_test.py ${CMAKE_SOURCE_DIR})
+endif()
+# --- end readme_numbers_test ---
