@@ -30,6 +30,7 @@ add_library(equidiff_model
   src/diffusion_batch.cc
   src/engine.cc
   src/stats.cc
+  src/calibration.cc
   src/blas_threads.cc
   src/file_sha256.cc
 )

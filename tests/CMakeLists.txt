@@ -226,6 +226,18 @@ if(EQUIDIFF_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
+# ---- Issue 30: statistics that mean what they say (docs/calibration.md) ----
+# The predictive ellipse / percentile factors against Monte-Carlo draws, and the spread
+# calibration transform and its metadata round trip.
+equidiff_test(calibration_test)
+# The server reports and applies the weights' calibration; raw_samples gives the model's samples.
+add_executable(calibration_server_test calibration_server_test.cc)
+target_link_libraries(calibration_server_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gtest_main)
+add_test(NAME calibration_server_test COMMAND calibration_server_test)
+add_test(NAME equidiff_eval_tool_calibration_help
+  COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:equidiff_eval_tool> -DFLAGS=calibration,fit_dump -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
+# ---- end issue 30 ----
+
 # ---- Issue 29: repository hygiene and the real data (docs/testing.md, docs/data.md) ----
 # No git-tracked file over 5 MiB outside model/weights/ (skipped outside a git checkout).
 if(DEBIAN_PYTHON)

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "equidiff/eval/metrics.h"
+#include "equidiff/stats.h"
 
 namespace equidiff::eval {
 namespace {
@@ -124,6 +125,21 @@ SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,
     split(cv[t].x - truth[t].x, cv[t].y - truth[t].y, &e.cv[h], &e.cv_along[h], &e.cv_cross[h]);
     AddCalibration(samples, truth[t], t, u, h, &e);
   }
+  // Coverage of the statistics the server returns (frame-free: the heading does not matter here).
+  const std::vector<StepStats> stats = ComputeStepStats(samples, HeadingOf(history), 0.2);
+  const double k2 = PredictiveEllipseScale2(samples.size());
+  for (size_t h = 0; h < kHorizonSteps.size() && !stats.empty(); ++h) {
+    const int t = kHorizonSteps[h];
+    const StepStats& st = stats[t];
+    const double rx = truth[t].x - st.mean.x, ry = truth[t].y - st.mean.y;
+    const double det = st.cov_xx * st.cov_yy - st.cov_xy * st.cov_xy;
+    const double m2 = det > 0 ? (st.cov_yy * rx * rx - 2 * st.cov_xy * rx * ry + st.cov_xx * ry * ry) / det
+                              : (rx == 0 && ry == 0 ? 0.0 : HUGE_VAL);
+    const double d = std::hypot(rx, ry);
+    e.in_ellipse[h] = m2 <= k2 ? 1.0 : 0.0;
+    e.in_p50[h] = d <= st.p50 ? 1.0 : 0.0;
+    e.in_p90[h] = d <= st.p90 ? 1.0 : 0.0;
+  }
   return e;
 }
 
@@ -133,7 +149,44 @@ nlohmann::json SceneErrorsJson(const SceneErrors& e, size_t dataset_index) {
           {"model_cross_sq", ToJson(e.model_cross)}, {"cv_sq", ToJson(e.cv)},
           {"cv_along_sq", ToJson(e.cv_along)},       {"cv_cross_sq", ToJson(e.cv_cross)},
           {"nll_along", ToJson(e.nll_along)},        {"nll_cross", ToJson(e.nll_cross)},
-          {"outside_along", ToJson(e.outside_along)}, {"outside_cross", ToJson(e.outside_cross)}};
+          {"outside_along", ToJson(e.outside_along)}, {"outside_cross", ToJson(e.outside_cross)},
+          {"in_ellipse", ToJson(e.in_ellipse)},       {"in_p50", ToJson(e.in_p50)},
+          {"in_p90", ToJson(e.in_p90)}};
+}
+
+std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& s, std::array<double, 5> SceneErrors::*field,
+                                         int resamples, uint64_t seed) {
+  std::map<int32_t, std::vector<int>> by_vehicle;
+  for (size_t i = 0; i < s.size(); ++i) by_vehicle[s[i].vehicle].push_back(static_cast<int>(i));
+  std::vector<const std::vector<int>*> groups;
+  for (const auto& [v, idx] : by_vehicle) groups.push_back(&idx);
+  auto mean = [&](const std::vector<int>& idx, int h) {
+    double total = 0;
+    for (int i : idx) total += (s[i].*field)[h];
+    return idx.empty() ? 0.0 : total / idx.size();
+  };
+  std::vector<int> all(s.size());
+  for (size_t i = 0; i < s.size(); ++i) all[i] = static_cast<int>(i);
+  std::array<std::vector<double>, 5> draws;
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> pick(0, groups.empty() ? 0 : groups.size() - 1);
+  for (int r = 0; r < resamples && !groups.empty(); ++r) {
+    std::vector<int> idx;
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const auto& members = *groups[pick(rng)];
+      idx.insert(idx.end(), members.begin(), members.end());
+    }
+    for (int h = 0; h < 5; ++h) draws[h].push_back(mean(idx, h));
+  }
+  std::array<Interval, 5> out{};
+  for (int h = 0; h < 5; ++h) {
+    out[h].value = mean(all, h);
+    auto& d = draws[h];
+    std::sort(d.begin(), d.end());
+    out[h].lo = d.empty() ? out[h].value : d[static_cast<size_t>(0.025 * (d.size() - 1))];
+    out[h].hi = d.empty() ? out[h].value : d[static_cast<size_t>(std::ceil(0.975 * (d.size() - 1)))];
+  }
+  return out;
 }
 
 std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& s, int resamples, uint64_t seed) {
@@ -182,7 +235,19 @@ nlohmann::json ProtocolJson(const std::vector<SceneErrors>& s, int samples_per_s
     model_mean[h] = s.empty() ? 0.0 : std::sqrt(std::max(0.0, (m - a) / s.size()));
     averaging[h] = s.empty() ? 0.0 : std::sqrt(a / s.size());
   }
+  auto with_intervals = [&](std::array<double, 5> SceneErrors::*field) {
+    nlohmann::json a = nlohmann::json::array();
+    for (const Interval& i : MeanWithInterval(s, field, resamples, seed)) a.push_back({i.value, i.lo, i.hi});
+    return a;
+  };
   return {{"vehicles", vehicles.size()},
+          {"coverage",
+           {{"ellipse95", with_intervals(&SceneErrors::in_ellipse)},
+            {"p50", with_intervals(&SceneErrors::in_p50)},
+            {"p90", with_intervals(&SceneErrors::in_p90)},
+            {"nll_along", with_intervals(&SceneErrors::nll_along)},
+            {"nll_cross", with_intervals(&SceneErrors::nll_cross)},
+            {"ellipse_scale2", PredictiveEllipseScale2(samples_per_scene)}}},
           {"bootstrap", {{"resamples", resamples}, {"unit", "vehicle"}, {"level", 0.95}}},
           {"rmse_ratio_to_cv", ratio},
           {"heading_frame",

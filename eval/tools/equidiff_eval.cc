@@ -7,12 +7,14 @@
 #include <cstdio>
 #include <fstream>
 #include <random>
+#include <sstream>
 #include <thread>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_format.h"
+#include "equidiff/calibration.h"
 #include "equidiff/data/dataset_io.h"
 #include "equidiff/engine.h"
 #include "equidiff/eval/metrics.h"
@@ -36,6 +38,13 @@ ABSL_FLAG(int, bootstrap, 2000, "vehicle resamples for the 95 % intervals of the
 ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kFp32,
           "fp32, bf16 or int8: the denoiser's products (docs/precision.md; bf16 without AVX512-BF16 runs fp32, "
           "int8 without AVX512-VNNI bf16)");
+
+ABSL_FLAG(std::string, calibration, "weights",
+          "the spread calibration applied to the samples before any metric (docs/calibration.md): 'weights' "
+          "(the weights' metadata, as the server does), 'none' (the raw samples) or a JSON file of one");
+ABSL_FLAG(std::string, fit_dump, "",
+          "write, per scene and horizon, the samples' and the truth's deviations from the samples' mean "
+          "along and across CalibrationHeading here (the input of scripts/fit_calibration.py)");
 
 using namespace equidiff;
 
@@ -131,6 +140,48 @@ int main(int argc, char** argv) {
   if (failed) return 1;
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
+  Calibration calibration;
+  const std::string cal_flag = absl::GetFlag(FLAGS_calibration);
+  if (cal_flag == "weights") {
+    calibration = cfg.calibration;
+  } else if (cal_flag != "none") {
+    std::ifstream f(cal_flag);
+    std::stringstream text;
+    text << f.rdbuf();
+    auto c = ParseCalibration(text.str());
+    if (!f || !c.ok()) {
+      std::fprintf(stderr, "--calibration %s: %s\n", cal_flag.c_str(), f ? c.status().ToString().c_str() : "cannot read");
+      return 2;
+    }
+    calibration = *c;
+  }
+  for (size_t i = 0; i < n; ++i) ApplyCalibration(calibration, jobs[i].scene.target, cfg.dt, &results[i].samples);
+  if (!absl::GetFlag(FLAGS_fit_dump).empty()) {
+    nlohmann::json dump = nlohmann::json::array();
+    for (size_t i = 0; i < n; ++i) {
+      const Point u = CalibrationHeading(jobs[i].scene.target), v = {-u.y, u.x};
+      nlohmann::json scene = {{"vehicle", all[pick[i]].vehicle}, {"along", nlohmann::json::array()},
+                              {"across", nlohmann::json::array()}, {"truth", nlohmann::json::array()}};
+      for (int t : eval::kHorizonSteps) {
+        double mx = 0, my = 0;
+        for (const auto& smp : results[i].samples) mx += smp[t].x, my += smp[t].y;
+        mx /= results[i].samples.size();
+        my /= results[i].samples.size();
+        std::vector<double> a, c;
+        for (const auto& smp : results[i].samples) {
+          a.push_back((smp[t].x - mx) * u.x + (smp[t].y - my) * u.y);
+          c.push_back((smp[t].x - mx) * v.x + (smp[t].y - my) * v.y);
+        }
+        const double tx = truth[i][t].x - mx, ty = truth[i][t].y - my;
+        scene["along"].push_back(a);
+        scene["across"].push_back(c);
+        scene["truth"].push_back({tx * u.x + ty * u.y, tx * v.x + ty * v.y});
+      }
+      dump.push_back(scene);
+    }
+    std::ofstream(absl::GetFlag(FLAGS_fit_dump)) << dump.dump() << "\n";
+  }
+
   eval::SampleMetrics model;
   eval::PointMetrics cv_last, cv_1s;
   std::vector<eval::SceneErrors> per_scene;
@@ -147,6 +198,8 @@ int main(int argc, char** argv) {
                         {"samples_per_scene", absl::GetFlag(FLAGS_samples)},
                         {"sampler", sampler_name == "ddim" ? absl::StrFormat("ddim-%d", sampler.ddim_steps) : "ddpm-200"},
                         {"rotated", absl::GetFlag(FLAGS_rotate)},
+                        {"calibration", calibration.horizons_s.empty() ? nlohmann::json("none")
+                                                                        : nlohmann::json::parse(CalibrationJson(calibration))},
                         {"variant", VariantName(cfg.variant)},
                         {"precision", PrecisionName((*engine)->precision())},
                         {"equidiff", model.ToJson()},
@@ -194,6 +247,17 @@ int main(int argc, char** argv) {
               row("truth outside the samples, across", cal["outside_range_cross"]).c_str());
   std::printf("(calibrated samples leave the truth outside their range in %.3f of the scenes)\n",
               cal["outside_range_if_calibrated"].get<double>());
+  // Coverage of the reply's statistics, with 95 % vehicle-bootstrap intervals.
+  const nlohmann::json& cov = proto["coverage"];
+  std::printf("\ncoverage of the returned statistics (share of truths inside; 95 %% interval over vehicles), calibration: %s\n",
+              calibration.horizons_s.empty() ? "none" : "on");
+  std::printf("| statistic | 1 s | 2 s | 3 s | 4 s | 5 s |\n| --- | --- | --- | --- | --- | --- |\n");
+  for (const char* k : {"ellipse95", "p90", "p50", "nll_along", "nll_cross"}) {
+    std::string line = absl::StrFormat("| %s |", k);
+    for (const auto& r : cov[k])
+      line += absl::StrFormat(" %.3f [%.3f, %.3f] |", r[0].get<double>(), r[1].get<double>(), r[2].get<double>());
+    std::printf("%s\n", line.c_str());
+  }
   std::printf("\n%zu scenes in %.1f s (%d threads, %s)\n", n, seconds, threads, PrecisionName((*engine)->precision()));
   return 0;
 }

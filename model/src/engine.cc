@@ -25,6 +25,9 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
     return absl::InvalidArgumentError("weights: __metadata__ 'format_version' must be \"1\"");
   auto cfg = ParseModelConfig(cfg_it->second);
   if (!cfg.ok()) return cfg.status();
+  auto calibration = CalibrationFromMetadata(file.metadata);
+  if (!calibration.ok()) return calibration.status();
+  cfg->calibration = std::move(*calibration);
   auto params = BindModelParams(file, *cfg);
   if (!params.ok()) return params.status();
   auto engine = std::unique_ptr<Engine>(new Engine());

@@ -35,6 +35,9 @@ struct PreparedRequest {
   uint64_t seed = 0;
   SamplerSpec sampler;
   bool return_samples = false;
+  // The spread calibration to apply to the samples before the statistics (calibration.h): the
+  // weights', or the identity for a request with raw_samples.
+  Calibration calibration;
   int snapshot_every = 20;
   std::vector<IgnoredAgent> ignored_agents;
 };

@@ -90,6 +90,7 @@ absl::StatusOr<PreparedRequest> ParseRequest(const v1::PredictRequest& req, cons
   if (req.snapshot_every() < 0) return Invalid("snapshot_every: must be >= 0");
   out.snapshot_every = req.snapshot_every() == 0 ? 20 : req.snapshot_every();
   out.return_samples = req.return_samples();
+  if (!req.raw_samples()) out.calibration = cfg.calibration;
 
   // Every agent's last (up to) 15 points, as candidate neighbours; and whether they are physically possible.
   std::vector<std::vector<Point>> tracks(n);

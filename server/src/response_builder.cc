@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "equidiff/calibration.h"
 #include "equidiff/stats.h"
 
 namespace equidiff::server {
@@ -49,8 +50,12 @@ absl::Status BuildResponse(const Work& w, double dt, const std::string& model_ve
     auto* tp = out->add_targets();
     tp->set_id(target.id);
     tp->set_num_neighbours(static_cast<int>(target.ref.neighbours.size()));
-    const std::vector<StepStats> stats = ComputeStepStats(w.samples[i], target.heading, dt);
-    if (auto s = CheckFinite(target.id, w.samples[i], stats); !s.ok()) return s;
+    // The statistics are those of the returned samples: calibrated first (a copy; the identity,
+    // as for raw_samples, leaves them as drawn).
+    std::vector<std::vector<Point>> samples = w.samples[i];
+    ApplyCalibration(w.request.calibration, w.request.agents[target.ref.agent], dt, &samples);
+    const std::vector<StepStats> stats = ComputeStepStats(samples, target.heading, dt);
+    if (auto s = CheckFinite(target.id, samples, stats); !s.ok()) return s;
     for (const StepStats& s : stats) {
       auto* st = tp->add_steps();
       st->set_t(s.t);
@@ -69,7 +74,7 @@ absl::Status BuildResponse(const Work& w, double dt, const std::string& model_ve
       st->set_distance_p99(s.p99);
     }
     if (w.request.return_samples)
-      for (const auto& smp : w.samples[i]) SetTrajectory(smp, tp->add_samples());
+      for (const auto& smp : samples) SetTrajectory(smp, tp->add_samples());
   }
   auto* t = out->mutable_timings();
   t->set_queue_ms(w.queue_ms);

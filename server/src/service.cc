@@ -257,6 +257,8 @@ grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerCont
   response->set_kernel_isa(info_.engine.kernel_isa);
   response->set_compute_threads(info_.engine.compute_threads);
   response->set_step_threads(info_.engine.step_threads);
+  if (!engine_.config().calibration.horizons_s.empty())
+    response->set_calibration_json(CalibrationJson(engine_.config().calibration));
   *reply = EncodeReply(info);
   metrics_->RequestFinished("OK", "GetModelInfo");
   reactor->Finish(grpc::Status::OK);

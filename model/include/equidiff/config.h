@@ -5,6 +5,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "equidiff/calibration.h"
 
 namespace equidiff {
 
@@ -43,6 +44,9 @@ struct ModelConfig {
   // the file (weights written before it existed are the paper's GAT).
   int gat_edges = 0;
   double gat_heading_eps = 1.0;  // metres: safe norm of the target's 1 s displacement
+  // Not part of the 'config' entry: the weights' 'calibration' metadata (calibration.h), read by
+  // Engine::FromFile; the identity when the file has none (ParseModelConfig leaves it so).
+  Calibration calibration;
 
   int history_offsets() const { return history_len - 1; }
   int input_rows() const { return future_len + history_offsets(); }

@@ -30,6 +30,9 @@ struct SceneErrors {
   // samples' along- and cross-track coordinates, and 1 where the truth lies outside the samples'
   // range (for N samples from the right distribution that happens with probability 2 / (N + 1)).
   std::array<double, 5> nll_along{}, nll_cross{}, outside_along{}, outside_cross{};
+  // Coverage of the reply's statistics (stats.h, computed from these samples): 1 where the truth
+  // lies inside the 95 % predictive ellipse, within distance p50, within p90 of the samples' mean.
+  std::array<double, 5> in_ellipse{}, in_p50{}, in_p90{};
 };
 
 // Unit heading of the target at "now": its last 1 s displacement, or its last displacement if
@@ -53,8 +56,14 @@ struct Interval {
 // RMSE(model) / RMSE(cv) per horizon, with a percentile bootstrap over vehicles.
 std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& scenes, int resamples, uint64_t seed);
 
+// The mean over scenes of one per-horizon field, with a percentile bootstrap over vehicles.
+std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& scenes,
+                                         std::array<double, 5> SceneErrors::*field, int resamples, uint64_t seed);
+
 // Everything above as JSON: ratios with intervals, along/cross RMSE, the averaging decomposition,
-// and the along/cross calibration (mean and median NLL, share of truths outside the samples' range).
+// and the along/cross calibration (mean and median NLL, share of truths outside the samples' range);
+// "coverage": the ellipse / p50 / p90 coverage and the mean NLL along and across, each per
+// horizon as [value, lo, hi] with 95 % vehicle-bootstrap intervals.
 nlohmann::json ProtocolJson(const std::vector<SceneErrors>& scenes, int samples_per_scene, int resamples,
                             uint64_t seed);
 
