@@ -4,7 +4,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # The scheduler (queue, admission, batching, metrics) knows model types only: no protobuf, no gRPC.
 add_library(equidiff_scheduler
-  src/clock.cc src/metrics.cc src/step_rate.cc src/estimate_margin.cc src/request_queue.cc src/work_encoding.cc src/batch_runner.cc
+  src/clock.cc src/metrics.cc src/step_times.cc src/estimate_margin.cc src/admission_policy.cc src/request_queue.cc src/work_encoding.cc src/batch_runner.cc
   src/scheduler.cc src/thread_priority.cc)
 target_include_directories(equidiff_scheduler PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(equidiff_scheduler PUBLIC equidiff_model absl::synchronization spdlog::spdlog)

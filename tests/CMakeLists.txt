@@ -161,6 +161,20 @@ add_executable(scheduler_test scheduler_test.cc)
 target_link_libraries(scheduler_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME scheduler_test COMMAND scheduler_test)
 
+# Admission on the manual clock (its estimates, its one formula, idle gaps, stalls, bursts) and a
+# seeded simulation of thousands of arrivals against the real policy.
+add_executable(admission_test admission_test.cc admission_simulation_test.cc)
+target_link_libraries(admission_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
+add_test(NAME admission_test COMMAND admission_test)
+# The same through the real server process on the shipped weights: after idle, after kill -STOP.
+add_executable(admission_process_test admission_process_test.cc)
+target_link_libraries(admission_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)
+target_compile_definitions(admission_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_SCENE="${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json")
+add_dependencies(admission_process_test equidiff_server)
+add_test(NAME admission_process_test COMMAND admission_process_test)
+
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME client_test COMMAND client_test)

@@ -2,7 +2,6 @@
 
 #include <limits>
 
-#include "absl/strings/str_format.h"
 #include "spdlog/spdlog.h"
 #include "work_encoding.h"
 
@@ -14,15 +13,21 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 }  // namespace
 
 BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
-                         const TimeSource& clock, StepRate* rate, const EstimateMargin* margin, FinishFn finish)
+                         const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step)
     : engine_(engine),
       metrics_(metrics),
       clock_(clock),
       index_(index),
-      rate_(rate),
-      margin_(margin),
+      admission_(admission),
       finish_(std::move(finish)),
+      after_step_(std::move(after_step)),
       batch_(engine.params(), max_rows, step_threads, engine.bf16_weights()) {}
+
+int BatchRunner::committed_rows() const {
+  int rows = 0;
+  for (const auto& w : active_) rows += w->rows_running + w->rows_waiting();
+  return std::min(rows, batch_.capacity());
+}
 
 int BatchRunner::room() const {
   const int share = batch_.capacity() / (static_cast<int>(active_.size()) + 1);
@@ -52,18 +57,7 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   if (Expired(*w, clock_.Now())) return Finish(*w, absl::DeadlineExceededError("deadline passed while queued"));
   if (w->cancelled) return Finish(*w, absl::CancelledError("cancelled by the client while queued"));
   const auto t0 = clock_.Now();
-  if (w->deadline && rate_->known()) {
-    const double need_s = w->schedule.iterations() * rate_->step_seconds();
-    const double left_s = std::chrono::duration<double>(*w->deadline - t0).count();
-    if (need_s * margin_->margin() > left_s) {
-      w->projected_s = std::chrono::duration<double>(t0 - w->accepted).count() + need_s;
-      return Finish(*w, absl::DeadlineExceededError(absl::StrFormat(
-                            "cannot finish before the deadline: its %d iterations need an estimated %.0f ms "
-                            "(%.2f ms/step), %.0f ms left after %.0f ms queued; not started",
-                            w->schedule.iterations(), need_s * 1e3, rate_->step_seconds() * 1e3, left_s * 1e3,
-                            Ms(t0 - w->accepted))));
-    }
-  }
+  if (auto s = admission_->Judge(*w, AdmissionPoint::Start(committed_rows())); !s.ok()) return Finish(*w, s);
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
   // Usually done already by the scheduler's prefetch thread while the request was queued.
@@ -87,7 +81,7 @@ void BatchRunner::FillRows() {
   // Streams first, all rows at once: free rows are kept for a waiting stream until it fits.
   for (auto& w : active_) {
     if (!w->streams() || w->next_row > 0) continue;
-    if (free_rows() < w->total_rows()) return ReportActiveRows();
+    if (free_rows() < w->total_rows()) return ReportState();
     while (w->rows_waiting() > 0) AddRow(*w);
   }
   while (!batch_.full()) {
@@ -99,13 +93,14 @@ void BatchRunner::FillRows() {
     if (!next) break;
     AddRow(*next);
   }
-  ReportActiveRows();
+  ReportState();
 }
 
 void BatchRunner::Step() {
   const auto t0 = clock_.Now();
   const int rows = batch_.active();
   batch_.Step();
+  if (after_step_) after_step_(rows);
   const auto t1 = clock_.Now();
   const double seconds = std::chrono::duration<double>(t1 - t0).count();
   metrics_->BatchStep(rows, seconds);
@@ -113,13 +108,13 @@ void BatchRunner::Step() {
   // work done since the previous one ended. Counting the step alone made them optimistic by
   // the encoding and bookkeeping between steps, and admitted calls expired under overload.
   const double between = last_step_end_ ? std::chrono::duration<double>(t0 - *last_step_end_).count() : 0.0;
-  rate_->Observe(rows, seconds + between);
+  admission_->ObserveStep(rows, seconds + between);
   last_step_end_ = t1;
   spdlog::trace("step: {} rows, {} requests", rows, active_.size());
   Harvest();
   Retire();
-  ReportActiveRows();
-  ReportStepsUntilFree();
+  if (active_.empty()) NoteIdle();  // what follows is waiting for requests, not compute
+  ReportState();
 }
 
 void BatchRunner::Harvest() {
@@ -179,11 +174,11 @@ void BatchRunner::Retire() {
 void BatchRunner::AbortAll(const absl::Status& status) {
   for (auto& w : active_) Finish(*w, status);
   active_.clear();
-  ReportActiveRows();
+  ReportState();
 }
 
-// For admission's estimates: how long a newcomer waits for a row of this batch.
-void BatchRunner::ReportStepsUntilFree() {
+// For admission's estimates: the rows this thread runs and how long a newcomer waits for one.
+void BatchRunner::ReportToAdmission() {
   int steps = 0;
   if (batch_.full()) {
     steps = std::numeric_limits<int>::max();
@@ -191,10 +186,11 @@ void BatchRunner::ReportStepsUntilFree() {
       for (int slot : w->slots)
         if (slot >= 0) steps = std::min(steps, w->schedule.iterations() - batch_.iteration(slot));
   }
-  rate_->SetStepsUntilFree(index_, steps);
+  admission_->ReportThread(index_, committed_rows(), steps);
 }
 
-void BatchRunner::ReportActiveRows() {
+void BatchRunner::ReportState() {
+  ReportToAdmission();
   metrics_->AddActiveRows(batch_.active() - reported_rows_);
   reported_rows_ = batch_.active();
 }

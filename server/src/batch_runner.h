@@ -14,8 +14,7 @@
 #include "absl/status/status.h"
 #include "equidiff/engine.h"
 #include "metrics.h"
-#include "estimate_margin.h"
-#include "step_rate.h"
+#include "admission_policy.h"
 #include "work.h"
 
 namespace equidiff::server {
@@ -24,10 +23,12 @@ class BatchRunner {
  public:
   // `finish` reports a request's end (after its rows have left the batch).
   using FinishFn = std::function<void(Work&, const absl::Status&)>;
-  // Reports every step to `rate` (shared by every runner: admission's estimates); `margin`
-  // enlarges the estimate when a request leaves the queue.
+  // `after_step` (may be empty) runs right after each diffusion step.
+  using StepHook = std::function<void(int rows)>;
+  // Reports every step and its state to `admission` (shared by every runner), which also
+  // judges each request again when it leaves the queue.
   BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
-              const TimeSource& clock, StepRate* rate, const EstimateMargin* margin, FinishFn finish);
+              const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step = {});
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_.active(); }
@@ -41,8 +42,7 @@ class BatchRunner {
   int max_new_requests() const { return batch_.capacity() - static_cast<int>(active_.size()); }
 
   // A request taken from the queue: rejected if it expired or was cancelled there or can no
-  // longer finish in time (its iterations at the measured step time), otherwise encoded and
-  // admitted.
+  // longer finish in time (AdmissionPolicy::Judge at its start), otherwise encoded and admitted.
   void Start(std::shared_ptr<Work> work);
   // Gives free rows to admitted requests with rows waiting, fairly: each free row goes to the
   // request with the fewest rows in the batch (then the fewest finished, then the earliest
@@ -53,6 +53,8 @@ class BatchRunner {
   void Step();
   // The thread found nothing to run: the time until its next step is idleness, not overhead.
   void NoteIdle() { last_step_end_.reset(); }
+  // Rows the started requests hold or are waiting for, up to the batch's capacity.
+  int committed_rows() const;
   // Ends every admitted request with `status` (shutdown).
   void AbortAll(const absl::Status& status);
 
@@ -62,21 +64,22 @@ class BatchRunner {
   void Harvest();
   void SendSnapshot(Work& work);
   void Retire();
-  void ReportActiveRows();
-  void ReportStepsUntilFree();
+  void ReportState();  // equidiff_active_rows and admission
+  void ReportToAdmission();
 
   const Engine& engine_;
   Metrics* metrics_;
   const TimeSource& clock_;
   const int index_;  // of this compute thread
-  StepRate* rate_;
-  const EstimateMargin* margin_;
+  AdmissionPolicy* admission_;
   FinishFn finish_;
+  StepHook after_step_;
   DiffusionBatch batch_;
   std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished
   int reported_rows_ = 0;                      // this thread's part of equidiff_active_rows
   // End of the previous step while the thread has stayed busy: what runs between two steps
-  // (intake, encoding new requests, harvesting) slows every row, so admission counts it.
+  // (intake, encoding new requests, harvesting) slows every row, so admission counts it. Reset
+  // whenever the thread runs out of requests, so the time it then waits is never counted.
   std::optional<Clock::time_point> last_step_end_;
 };
 

@@ -15,10 +15,11 @@ Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* me
       options_(options),
       metrics_(metrics),
       clock_(options.clock ? *options.clock : SteadyTime()),
-      rate_(options.compute_threads),
-      margin_(options.admission_margin),
+      admission_({options.reject_late, options.admission_margin, std::max(1, options.compute_threads),
+                  options.max_batch_rows},
+                 clock_),
       queue_(options.max_queue_size, options.max_queue_work) {
-  metrics_->SetAdmissionMargin(margin_.margin());
+  metrics_->SetAdmissionMargin(admission_.margin());
   for (int i = 0; i < std::max(1, options_.compute_threads); ++i) threads_.emplace_back([this, i] { Loop(i); });
   if (options_.prefetch_contexts) threads_.emplace_back([this] { PrefetchLoop(); });
 }
@@ -79,7 +80,7 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
     absl::MutexLock l(&mu_);
     if (!accepting_) return absl::UnavailableError("server is shutting down");
     work->accepted = clock_.Now();
-    if (auto s = CheckDeadline(*work, queue_.work()); !s.ok()) return s;
+    if (auto s = admission_.Judge(*work, AdmissionPoint::Arrival(queue_.work())); !s.ok()) return s;
     if (auto s = queue_.Push(std::move(work)); !s.ok()) return s;
     ++in_flight_;
     metrics_->SetQueueDepth(queue_.size());
@@ -87,27 +88,6 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
   work_cv_.Signal();
   prefetch_cv_.Signal();
   return absl::OkStatus();
-}
-
-// Time to finish = time to start (until the soonest batch has a free row, then the queued work
-// ahead of it at the measured rate of every compute thread) + its own diffusion (its iterations
-// at the measured step time, once per batch-full of its rows), enlarged by the margin.
-absl::Status Scheduler::CheckDeadline(Work& w, int64_t ahead) {
-  if (!options_.reject_late || !rate_.known()) return absl::OkStatus();
-  const double rate = rate_.row_steps_per_second() * std::max(1, options_.compute_threads);
-  const int waves = (w.total_rows() + options_.max_batch_rows - 1) / options_.max_batch_rows;
-  const double own_s = waves * w.schedule.iterations() * rate_.step_seconds();
-  const double wait_s = rate_.seconds_until_free();
-  w.estimate_s = wait_s + static_cast<double>(ahead) / rate + own_s;
-  if (!w.deadline) return absl::OkStatus();
-  const double margin = margin_.margin();
-  const double left_s = std::chrono::duration<double>(*w.deadline - clock_.Now()).count();
-  if (w.estimate_s * margin <= left_s) return absl::OkStatus();
-  return absl::DeadlineExceededError(absl::StrFormat(
-      "cannot finish before the deadline: estimated %.0f ms (%.0f ms until a batch row frees, %d queued row-steps "
-      "ahead at %.0f row-steps/s, then %d x %d iterations at %.2f ms/step) x %.2f margin, deadline in %.0f ms",
-      w.estimate_s * 1e3, wait_s * 1e3, ahead, rate, waves, w.schedule.iterations(), rate_.step_seconds() * 1e3, margin,
-      left_s * 1e3));
 }
 
 int Scheduler::queue_depth() const {
@@ -130,8 +110,8 @@ void Scheduler::Finish(Work& work, const absl::Status& status) {
   // Calls that ran (or were refused on leaving the queue) say how good their admission estimate was.
   if (work.estimate_s > 0 && (status.ok() || status.code() == absl::StatusCode::kDeadlineExceeded)) {
     const double took_s = std::chrono::duration<double>(clock_.Now() - work.accepted).count();
-    margin_.Observe(work.projected_s > 0 ? work.projected_s : took_s, work.estimate_s);
-    metrics_->SetAdmissionMargin(margin_.margin());
+    admission_.ObserveCall(work.projected_s > 0 ? work.projected_s : took_s, work.estimate_s);
+    metrics_->SetAdmissionMargin(admission_.margin());
   }
   if (work.on_done) work.on_done(status, work);
   absl::MutexLock l(&mu_);
@@ -168,8 +148,8 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
 
 void Scheduler::Loop(int thread_index) {
   LowerPriority("compute");  // before the runner starts its step threads, which inherit it
-  BatchRunner runner(engine_, thread_index, options_.max_batch_rows, options_.step_threads, metrics_, clock_, &rate_,
-                     &margin_, [this](Work& w, const absl::Status& s) { Finish(w, s); });
+  BatchRunner runner(engine_, thread_index, options_.max_batch_rows, options_.step_threads, metrics_, clock_,
+                     &admission_, [this](Work& w, const absl::Status& s) { Finish(w, s); }, options_.after_step);
   while (true) {
     Intake in = TakeRequests(runner);
     if (in.stopping) {

@@ -7,18 +7,18 @@
 #pragma once
 
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
+#include "admission_policy.h"
 #include "batch_runner.h"
 #include "equidiff/engine.h"
 #include "metrics.h"
 #include "request_queue.h"
-#include "estimate_margin.h"
-#include "step_rate.h"
 #include "work.h"
 
 namespace equidiff::server {
@@ -49,6 +49,9 @@ struct SchedulerOptions {
   // once instead of after the running compute thread's slice (thread_priority.h).
   bool compute_idle_policy = false;
   const TimeSource* clock = nullptr;  // nullptr: the steady clock
+  // Runs on the compute thread right after each diffusion step, with the step's rows. Tests
+  // on a ManualClock advance it here by a simulated step time.
+  std::function<void(int rows)> after_step;
 };
 
 class Scheduler {
@@ -80,16 +83,12 @@ class Scheduler {
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
-  // Why `work` cannot finish by its deadline with `ahead` row-steps before it, or OK.
-  // Records the estimate in work.estimate_s.
-  absl::Status CheckDeadline(Work& work, int64_t ahead);
 
   const Engine& engine_;
   const SchedulerOptions options_;
   Metrics* metrics_;
   const TimeSource& clock_;
-  StepRate rate_;
-  EstimateMargin margin_;
+  AdmissionPolicy admission_;
   mutable absl::Mutex mu_;
   absl::CondVar work_cv_;  // a request arrived, or stop_
   absl::CondVar idle_cv_;  // in_flight_ reached 0
