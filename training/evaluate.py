@@ -13,7 +13,7 @@ import sys
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from equidiff import sampler, weights                  # noqa: E402
+from equidiff import calibration, safetensors_io, sampler, weights  # noqa: E402
 from equidiff.dataset import SceneDataset              # noqa: E402
 
 HORIZONS = (4, 9, 14, 19, 24)
@@ -43,6 +43,9 @@ def main():
                          "equidiff_eval --rotate: an equivariant model's metrics stay the same)")
     ap.add_argument("--json", default="", help="write the results here")
     ap.add_argument("--compare", help="equidiff_eval JSON to compare with")
+    ap.add_argument("--calibration", default="weights", choices=["weights", "none"],
+                    help="the spread calibration applied to the samples before any metric, as equidiff_eval "
+                         "--calibration: 'weights' (the weights' metadata, as the server does) or 'none'")
     a = ap.parse_args()
     torch.set_num_threads(os.cpu_count())
     model, _ = weights.load(a.weights)
@@ -68,6 +71,18 @@ def main():
         print(f"\r{min(start + 32, n)} / {n} scenes", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     samples = torch.cat(outs)                                   # (n, S, T_f, 2)
+    if a.calibration == "weights":
+        cal = calibration.from_metadata(safetensors_io.load(a.weights)[1])
+        histories = []
+        for start in range(0, n, 32):  # the (possibly rotated) histories, as sampled above
+            t = ds.batch(idx[start:start + 32])[0]
+            if a.rotate:
+                ang = angles[start:start + 32]
+                rot = torch.stack([torch.stack([ang.cos(), ang.sin()], -1), torch.stack([-ang.sin(), ang.cos()], -1)], -2)
+                c = t[:, -1:].clone()
+                t = (t - c) @ rot + c
+            histories.append(t)
+        samples = calibration.apply(cal, torch.cat(histories), samples, model.cfg.dt)
     one = (samples[:, 0] - truth).norm(dim=-1)
     mean = (samples.mean(1) - truth).norm(dim=-1)
     dist = (samples - truth[:, None]).norm(dim=-1)             # (n, S, T_f)
