@@ -37,3 +37,8 @@ open("docs/generation.svg", "w").write("\n".join(out))
 PY
 if command -v rsvg-convert >/dev/null; then rsvg-convert docs/generation.svg -o docs/generation.png; fi
 ls -la docs/generation.*
+# The reliability plot of the reply's statistics per horizon (docs/calibration.md), from the
+# results of scripts/calibration.sh (no server needed).
+if ls docs/results/calibration/calibrated_*-test_*.json >/dev/null 2>&1; then
+  /usr/bin/python3 scripts/plot_coverage.py docs/results/calibration docs/calibration-coverage.png
+fi

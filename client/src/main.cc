@@ -120,6 +120,8 @@ void PrintTable(const v1::PredictResponse& r) {
                   s.distance_p50(), s.distance_p90());
     }
   }
+  std::printf("ellipse95: where a new draw from the (calibrated) predicted distribution falls with probability 0.95 if "
+              "it is Gaussian, allowing for the sample count; p50/p90 likewise; measured coverage: docs/calibration.md\n");
   std::printf("timings ms: queue %.1f, context %.1f, diffusion %.1f, total %.1f; model %s\n", r.timings().queue_ms(),
               r.timings().context_ms(), r.timings().diffusion_ms(), r.timings().total_ms(), r.model_version().c_str());
 }
