@@ -166,6 +166,9 @@ add_test(NAME scheduler_test COMMAND scheduler_test)
 add_executable(admission_test admission_test.cc admission_simulation_test.cc)
 target_link_libraries(admission_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME admission_test COMMAND admission_test)
+# The server's folders keep to their dependency rules (server/CMakeLists.txt).
+add_test(NAME server_layout_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server_layout_test.py)
+
 # The same through the real server process on the shipped weights: after idle, after kill -STOP.
 add_executable(admission_process_test admission_process_test.cc)
 target_link_libraries(admission_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)

@@ -17,7 +17,7 @@
 #include <random>
 
 #include "gtest/gtest.h"
-#include "admission_policy.h"
+#include "scheduling/admission_policy.h"
 
 namespace equidiff::server {
 namespace {

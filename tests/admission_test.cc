@@ -10,8 +10,8 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "admission_policy.h"
-#include "scheduler.h"
+#include "scheduling/admission_policy.h"
+#include "scheduling/scheduler.h"
 #include "support/test_scenes.h"
 
 namespace equidiff::server {

@@ -10,7 +10,7 @@
 #include "equidiff/v1/equidiff.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
-#include "inference_server.h"
+#include "ops/inference_server.h"
 
 namespace equidiff::server {
 namespace {

@@ -10,7 +10,7 @@
 #include "absl/strings/str_split.h"
 #include "channel.h"
 #include "html_report.h"
-#include "inference_server.h"
+#include "ops/inference_server.h"
 #include "load_test.h"
 #include "sampler_flag.h"
 #include "scene_json.h"

@@ -1,6 +1,6 @@
 // The server's default thread counts: CPUs from the affinity mask capped by the cgroup CPU
 // quota (v1 and v2 files, quotas on ancestors), read from made-up cgroup trees.
-#include "cpu_budget.h"
+#include "ops/cpu_budget.h"
 
 #include <unistd.h>
 

@@ -12,9 +12,9 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "batch_runner.h"
-#include "scheduler.h"
-#include "thread_priority.h"
+#include "scheduling/batch_runner.h"
+#include "scheduling/scheduler.h"
+#include "ops/thread_priority.h"
 #include "support/test_scenes.h"
 #include "support/thread_slices.h"
 

@@ -18,8 +18,8 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "httplib.h"
-#include "inference_server.h"
-#include "response_builder.h"
+#include "ops/inference_server.h"
+#include "api/response_builder.h"
 
 namespace equidiff::server {
 namespace {

@@ -16,7 +16,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "httplib.h"
-#include "inference_server.h"
+#include "ops/inference_server.h"
 #include "tls_credentials.h"
 
 namespace equidiff::server {

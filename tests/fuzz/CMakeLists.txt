@@ -4,7 +4,7 @@
 # the build folder, never into the committed corpus. bench/fuzz.sh runs them longer.
 set(EQUIDIFF_FUZZ_SECONDS 5 CACHE STRING "seconds each fuzz harness runs in the test suite")
 
-add_library(equidiff_fuzz_request_parser STATIC ${CMAKE_SOURCE_DIR}/server/src/request_parser.cc)
+add_library(equidiff_fuzz_request_parser STATIC ${CMAKE_SOURCE_DIR}/server/src/api/request_parser.cc)
 target_include_directories(equidiff_fuzz_request_parser PUBLIC ${CMAKE_SOURCE_DIR}/server/src)
 target_link_libraries(equidiff_fuzz_request_parser PUBLIC equidiff_model equidiff_proto)
 

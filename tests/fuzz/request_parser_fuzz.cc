@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "request_parser.h"
+#include "api/request_parser.h"
 
 namespace {
 

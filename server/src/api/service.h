@@ -1,0 +1,55 @@
+// The gRPC service (callback API). Handlers validate, build a Work and hand it to the
+// scheduler; they never compute. Replies are sent from the scheduler's thread when the work
+// finishes. Cancellation by the client sets the work's flag, checked between steps.
+#pragma once
+
+#include <atomic>
+#include <string>
+
+#include "equidiff/engine.h"
+#include "equidiff/v1/equidiff.grpc.pb.h"
+#include "ops/metrics.h"
+#include "api/request_parser.h"
+#include "scheduling/scheduler.h"
+
+namespace equidiff::server {
+
+struct ServiceInfo {
+  std::string model_version;
+  std::string weights_sha256;
+  Limits limits;
+  EngineFacts engine;
+};
+
+// Every method takes raw bytes and decodes them itself (wire_codec.h), so that a body that
+// does not decode is INVALID_ARGUMENT with a message, not gRPC's bare UNIMPLEMENTED.
+using RawEquiDiffService = v1::EquiDiff::WithRawCallbackMethod_Predict<
+    v1::EquiDiff::WithRawCallbackMethod_PredictStream<v1::EquiDiff::WithRawCallbackMethod_GetModelInfo<v1::EquiDiff::Service>>>;
+
+class EquiDiffService final : public RawEquiDiffService {
+ public:
+  EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
+  // While false every call gets UNAVAILABLE (not ready / draining).
+  void SetServing(bool serving) { serving_ = serving; }
+
+  grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                    grpc::ByteBuffer* response) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* PredictStream(grpc::CallbackServerContext* ctx,
+                                                            const grpc::ByteBuffer* request) override;
+  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                         grpc::ByteBuffer* response) override;
+
+ private:
+  // Validation and deadline shared by both prediction methods.
+  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request);
+
+  const Engine& engine_;
+  Scheduler* scheduler_;
+  Metrics* metrics_;
+  const ServiceInfo info_;
+  std::atomic<bool> serving_{false};
+};
+
+grpc::Status ToGrpc(const absl::Status& s);
+
+}  // namespace equidiff::server

@@ -1,0 +1,110 @@
+#include "ops/inference_server.h"
+
+#include <unistd.h>
+
+#include <fstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "equidiff/file_sha256.h"
+#include "equidiff/kernel_isa.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "transport/listen_address.h"
+#include "spdlog/spdlog.h"
+
+namespace equidiff::server {
+namespace {
+
+// Health answers for the whole server ("") and for the service by its full name, which is
+// what grpc_health_probe -service and Kubernetes' gRPC probe with a service field ask for.
+void SetHealth(grpc::Server& server, bool serving) {
+  auto* health = server.GetHealthCheckService();
+  health->SetServingStatus(serving);
+  health->SetServingStatus(v1::EquiDiff::service_full_name(), serving);
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const std::string& weights_path,
+                                                                        ServerOptions options) {
+  auto engine = Engine::Load(weights_path, {options.precision});
+  if (!engine.ok()) return engine.status();
+  spdlog::info("precision {} (requested {}), {} kernels", PrecisionName((*engine)->precision()),
+               PrecisionName(options.precision), KernelIsaName(SelectedKernelIsa()));
+  auto sha = FileSha256(weights_path);
+  if (!sha.ok()) return sha.status();
+  if (options.scheduler.max_batch_rows < 1) return absl::InvalidArgumentError("--max_batch_rows must be >= 1");
+  if (options.limits.max_samples < 1) return absl::InvalidArgumentError("--max_samples must be >= 1");
+
+  std::unique_ptr<InferenceServer> s(new InferenceServer());
+  s->engine_ = std::move(*engine);
+  s->scheduler_ = std::make_unique<Scheduler>(*s->engine_, options.scheduler, &s->metrics_);
+  ServiceInfo info;
+  info.weights_sha256 = *sha;
+  info.model_version = absl::StrCat(VariantName(s->engine_->config().variant), "-", sha->substr(0, 12));
+  info.limits = options.limits;
+  info.engine = {PrecisionName(s->engine_->precision()), KernelIsaName(SelectedKernelIsa()),
+                 options.scheduler.compute_threads, options.scheduler.step_threads};
+  s->metrics_.SetEngineFacts(info.engine);
+  s->service_ = std::make_unique<EquiDiffService>(*s->engine_, s->scheduler_.get(), &s->metrics_, info);
+
+  auto credentials = MakeServerCredentials(options.tls);
+  if (!credentials.ok()) return credentials.status();
+  auto address = ParseHostPort(options.address, "--address");
+  if (!address.ok()) return address.status();
+  auto listen_fd = BindListener(*address, "--address");
+  if (!listen_fd.ok()) return listen_fd.status();
+  s->port_ = BoundPort(*listen_fd);
+  if (!options.metrics_address.empty()) {
+    auto http = HttpEndpoint::Start(options.metrics_address, &s->metrics_, [p = s.get()] { return p->serving_.load(); });
+    if (!http.ok()) {
+      close(*listen_fd);
+      return http.status();
+    }
+    s->http_ = std::move(*http);
+    s->metrics_port_ = s->http_->port();
+  }
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  auto grpc_side = builder.experimental().AddExternalConnectionAcceptor(
+      grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, *credentials);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.RegisterService(s->service_.get());
+  s->acceptor_ = std::make_unique<ConnectionAcceptor>(*listen_fd, std::move(grpc_side));
+  s->server_ = builder.BuildAndStart();
+  if (!s->server_) return absl::UnavailableError(absl::StrCat("--address ", options.address, ": gRPC did not start"));
+  s->acceptor_->Start();
+  SetHealth(*s->server_, true);
+  s->service_->SetServing(true);
+  s->serving_ = true;
+  spdlog::info("serving {} on port {} ({}; model {}, {} compute threads, max {} rows per batch)", weights_path,
+               s->port_, DescribeTransport(options.tls), info.model_version, options.scheduler.compute_threads,
+               options.scheduler.max_batch_rows);
+  return s;
+}
+
+void InferenceServer::Shutdown(std::chrono::milliseconds grace) {
+  std::call_once(shutdown_once_, [&] {
+    spdlog::info("shutting down: draining for up to {} ms", grace.count());
+    serving_ = false;
+    SetHealth(*server_, false);
+    service_->SetServing(false);
+    const auto deadline = scheduler_->clock().Now() + grace;
+    const bool drained = scheduler_->Drain(deadline);
+    if (!drained) spdlog::warn("drain deadline passed: remaining requests were cancelled");
+    acceptor_->Stop();
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+    http_.reset();
+    spdlog::info("shut down");
+  });
+}
+
+InferenceServer::~InferenceServer() {
+  if (server_) Shutdown(std::chrono::milliseconds(0));
+  scheduler_.reset();  // joins compute threads before the engine goes
+}
+
+}  // namespace equidiff::server

@@ -1,0 +1,62 @@
+// Wires the pieces into one process: engine, scheduler, gRPC service (+ health and
+// reflection) on a socket we accept on ourselves, and the HTTP endpoint (/metrics, /healthz).
+// Start() refuses to run on a bad weights file, a bad or taken address, or bad TLS files,
+// before anything reports SERVING.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "equidiff/engine.h"
+#include "transport/connection_acceptor.h"
+#include "grpcpp/grpcpp.h"
+#include "ops/http_endpoint.h"
+#include "ops/metrics.h"
+#include "scheduling/scheduler.h"
+#include "api/service.h"
+#include "transport/tls_options.h"
+
+namespace equidiff::server {
+
+struct ServerOptions {
+  std::string address = "0.0.0.0:50051";  // port 0 picks a free port
+  std::string metrics_address;             // host:port for /metrics and /healthz; empty = no endpoint
+  TlsOptions tls;                          // gRPC port only; the HTTP endpoint stays plaintext for probes
+  SchedulerOptions scheduler;
+  Limits limits;
+  int max_message_bytes = 4 << 20;
+  Precision precision = Precision::kFp32;  // the denoiser's products (--precision; docs/precision.md)
+};
+
+class InferenceServer {
+ public:
+  static absl::StatusOr<std::unique_ptr<InferenceServer>> Start(const std::string& weights_path, ServerOptions options);
+  ~InferenceServer();
+
+  int port() const { return port_; }
+  int metrics_port() const { return metrics_port_; }
+  const Engine& engine() const { return *engine_; }
+  Metrics& metrics() { return metrics_; }
+
+  // Health goes NOT_SERVING, new calls get UNAVAILABLE, running ones may finish until `grace`
+  // runs out (then they are cancelled), then the server stops. Safe to call more than once.
+  void Shutdown(std::chrono::milliseconds grace);
+  void Wait() { server_->Wait(); }
+
+ private:
+  InferenceServer() = default;
+  std::unique_ptr<Engine> engine_;
+  Metrics metrics_;
+  std::unique_ptr<Scheduler> scheduler_;
+  std::unique_ptr<EquiDiffService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<ConnectionAcceptor> acceptor_;
+  std::atomic<bool> serving_{false};  // what /healthz reports (declared before http_, which reads it)
+  std::unique_ptr<HttpEndpoint> http_;
+  int port_ = 0, metrics_port_ = 0;
+  std::once_flag shutdown_once_;
+};
+
+}  // namespace equidiff::server

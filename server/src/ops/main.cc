@@ -1,0 +1,190 @@
+// equidiff_server: serves EquiDiff trajectory predictions over gRPC.
+#include <signal.h>
+#include <sys/resource.h>
+
+#include <cstdio>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
+#include "ops/cpu_budget.h"
+#include "ops/thread_priority.h"
+#include "ops/inference_server.h"
+#include "spdlog/spdlog.h"
+
+ABSL_FLAG(std::string, address, "0.0.0.0:50051", "gRPC listen address");
+ABSL_FLAG(std::string, weights, EQUIDIFF_DEFAULT_WEIGHTS, "EquiDiff weights file (safetensors)");
+ABSL_FLAG(std::string, metrics_address, "0.0.0.0:9090", "Prometheus /metrics HTTP address; empty to disable");
+ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per compute thread)");
+ABSL_FLAG(double, max_queue_delay_ms, 0, "how long an idle compute thread waits to fill its first batch (0: start at once; later requests join the running batch at its next step)");
+ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int64_t, max_queue_work, 800000,
+          "work waiting to start, in row-steps (sample rows x sampler iterations); beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int, max_request_rows, 2000, "most sample rows (targets x samples_per_target) in one request");
+ABSL_FLAG(bool, reject_late, true,
+          "refuse (DEADLINE_EXCEEDED) at admission a call whose estimated completion is past its deadline");
+ABSL_FLAG(double, admission_margin, 0,
+          "factor admission enlarges its time estimates by; 0: measured from how long admitted calls really took");
+ABSL_FLAG(int, compute_threads, 0,
+          "compute threads, each with its own batch; 0: from the CPUs this process may use (affinity and cgroup quota)");
+ABSL_FLAG(int, step_threads, 0,
+          "threads splitting each batch's diffusion steps (lower latency); 0: every usable CPU, up to 8 per batch");
+ABSL_FLAG(bool, prefetch_contexts, true,
+          "encode queued requests on their own thread while the batches step (off: on the compute thread at start)");
+ABSL_FLAG(int, compute_nice, 0,
+          "added to the nice value of the compute, step and encoding threads (0-19), so that the gRPC threads "
+          "preempt them: refusals and health checks answered at once on a machine busy stepping");
+ABSL_FLAG(std::string, compute_policy, "normal",
+          "normal or idle: idle runs the compute, step and encoding threads under SCHED_IDLE, so that a gRPC thread "
+          "that wakes takes the core at once (refusals answered without waiting out a compute thread's time slice); "
+          "they then also yield to every other normal thread of their cgroup");
+ABSL_FLAG(int, rpc_slice_us, 100,
+          "time slice (microseconds, 100-100000; 0: the kernel's) the gRPC and metrics threads ask the kernel for; "
+          "the compute, step and encoding threads keep the default, so a gRPC thread that wakes preempts them at once "
+          "(Linux 6.12+; ignored by older kernels)");
+ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
+ABSL_FLAG(int, max_agents, 256, "most agents in one request");
+ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
+ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requests may finish");
+ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error, critical, off");
+ABSL_FLAG(std::string, ssl_cert, "", "PEM server certificate (chain): serve gRPC over TLS (with --ssl_key)");
+ABSL_FLAG(std::string, ssl_key, "", "PEM private key of --ssl_cert");
+ABSL_FLAG(std::string, ssl_client_ca, "",
+          "PEM CA bundle: mutual TLS, every client must present a certificate this CA signed");
+// bf16 by default: measured within the seed-to-seed spread of fp32 and faster (docs/precision.md).
+ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
+          "fp32, bf16 or int8: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning; "
+          "int8 also AVX512-VNNI, else bf16)");
+
+namespace {
+
+// Asked for on the main thread before any other starts: gRPC's and the metrics endpoint's
+// threads inherit it; the scheduler's threads return to the default (Scheduler::LowerPriority).
+bool RequestRpcSlice(int micros) {
+  const absl::Status s = equidiff::server::RequestThisThreadSlice(micros);
+  if (absl::IsInvalidArgument(s)) {
+    std::fprintf(stderr, "--rpc_slice_us %d: %s\n", micros, std::string(s.message()).c_str());
+    return false;
+  }
+  if (!s.ok()) {  // a kernel (or seccomp profile) that refuses: serve, only slower to refuse
+    spdlog::warn("gRPC threads keep the kernel's time slice: {}", std::string(s.message()));
+    return true;
+  }
+  spdlog::info("gRPC threads' time slice: {} us (kernel reports {} us)", micros,
+               equidiff::server::ThisThreadSliceMicros());
+  return true;
+}
+
+// spdlog's from_str() turns any unknown name into "off": a typo would silence the server.
+bool ParseLogLevel(const std::string& name, spdlog::level::level_enum* level) {
+  for (int l = spdlog::level::trace; l <= spdlog::level::off; ++l) {
+    const auto e = static_cast<spdlog::level::level_enum>(l);
+    const auto view = spdlog::level::to_string_view(e);
+    if (name == std::string(view.data(), view.size())) {
+      *level = e;
+      return true;
+    }
+  }
+  if (name == "warn" || name == "warning") *level = spdlog::level::warn;
+  else if (name == "error" || name == "err") *level = spdlog::level::err;
+  else return false;
+  return true;
+}
+
+// Every connection is a descriptor; many distributions start services with a soft limit of
+// 1024 and a much higher hard one. Take what we may (connections beyond it are closed at the
+// door, not fatal: see connection_acceptor.h).
+void RaiseDescriptorLimit() {
+  rlimit r{};
+  if (getrlimit(RLIMIT_NOFILE, &r) == 0 && r.rlim_cur < r.rlim_max) {
+    r.rlim_cur = r.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &r);
+  }
+}
+
+// Threads from the flags, or where they are 0 from the CPUs this process may use.
+bool SetThreads(equidiff::server::SchedulerOptions* s) {
+  const auto budget = equidiff::server::ReadCpuBudget();
+  const auto split = equidiff::server::DefaultThreadSplit(budget.usable);
+  const int compute = absl::GetFlag(FLAGS_compute_threads), step = absl::GetFlag(FLAGS_step_threads);
+  if (compute < 0 || step < 0) {
+    std::fprintf(stderr, "--compute_threads %d --step_threads %d: expected 0 (automatic) or a positive count\n",
+                 compute, step);
+    return false;
+  }
+  s->compute_threads = compute > 0 ? compute : split.compute_threads;
+  s->step_threads = step > 0 ? step : split.step_threads;
+  spdlog::info("{}: --compute_threads {}{} x --step_threads {}{}", equidiff::server::Describe(budget),
+               s->compute_threads, compute > 0 ? "" : " (auto)", s->step_threads, step > 0 ? "" : " (auto)");
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("EquiDiff gRPC inference server. usage: equidiff_server [--weights W] [--address A] [flags]");
+  // absl's --help lists only flags defined in a file named after the binary; ours live in main.cc.
+  absl::FlagsUsageConfig usage;
+  usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "server/src/ops/main.cc"); };
+  absl::SetFlagsUsageConfig(usage);
+  absl::ParseCommandLine(argc, argv);
+  spdlog::level::level_enum level;
+  if (!ParseLogLevel(absl::GetFlag(FLAGS_log_level), &level)) {
+    std::fprintf(stderr, "--log_level '%s': expected trace, debug, info, warn, error, critical or off\n",
+                 absl::GetFlag(FLAGS_log_level).c_str());
+    return 2;
+  }
+  spdlog::set_level(level);
+  RaiseDescriptorLimit();
+  // Block the shutdown signals in every thread; one thread waits for them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  equidiff::server::ServerOptions o;
+  o.address = absl::GetFlag(FLAGS_address);
+  o.metrics_address = absl::GetFlag(FLAGS_metrics_address);
+  o.tls = {absl::GetFlag(FLAGS_ssl_cert), absl::GetFlag(FLAGS_ssl_key), absl::GetFlag(FLAGS_ssl_client_ca)};
+  o.scheduler.max_batch_rows = absl::GetFlag(FLAGS_max_batch_rows);
+  o.scheduler.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
+  o.scheduler.max_queue_size = absl::GetFlag(FLAGS_max_queue_size);
+  o.scheduler.max_queue_work = absl::GetFlag(FLAGS_max_queue_work);
+  o.scheduler.max_request_rows = absl::GetFlag(FLAGS_max_request_rows);
+  o.scheduler.reject_late = absl::GetFlag(FLAGS_reject_late);
+  o.scheduler.admission_margin = absl::GetFlag(FLAGS_admission_margin);
+  o.scheduler.prefetch_contexts = absl::GetFlag(FLAGS_prefetch_contexts);
+  o.scheduler.compute_nice = absl::GetFlag(FLAGS_compute_nice);
+  if (o.scheduler.compute_nice < 0 || o.scheduler.compute_nice > 19) {
+    std::fprintf(stderr, "--compute_nice %d: expected 0 to 19\n", o.scheduler.compute_nice);
+    return 2;
+  }
+  const std::string policy = absl::GetFlag(FLAGS_compute_policy);
+  if (policy != "normal" && policy != "idle") {
+    std::fprintf(stderr, "--compute_policy %s: expected normal or idle\n", policy.c_str());
+    return 2;
+  }
+  o.scheduler.compute_idle_policy = policy == "idle";
+  if (!SetThreads(&o.scheduler)) return 2;
+  o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
+  o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
+  o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
+  o.precision = absl::GetFlag(FLAGS_precision);
+  if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
+  auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
+  if (!server.ok()) {
+    spdlog::critical("cannot start: {}", server.status().ToString());
+    return 1;
+  }
+  std::printf("listening on port %d\n", (*server)->port());
+  std::fflush(stdout);
+  int sig = 0;
+  sigwait(&signals, &sig);
+  spdlog::info("received signal {}", sig);
+  (*server)->Shutdown(std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_drain_seconds) * 1000)));
+  return 0;
+}

@@ -1,0 +1,107 @@
+#include "scheduling/admission_policy.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "absl/strings/str_format.h"
+
+namespace equidiff::server {
+namespace {
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+}  // namespace
+
+AdmissionPolicy::AdmissionPolicy(AdmissionOptions options, const TimeSource& clock)
+    : options_(options),
+      clock_(clock),
+      steps_(clock),
+      margin_(clock, options.fixed_margin),
+      threads_(std::max(1, options.compute_threads)) {}
+
+void AdmissionPolicy::ReportThread(int thread, int rows, int steps_until_free) {
+  absl::MutexLock l(&mu_);
+  threads_[thread] = {rows, steps_until_free};
+}
+
+// Idle: nothing queued ahead and no compute thread running a row.
+bool AdmissionPolicy::Idle(const AdmissionPoint& at) const {
+  if (at.queued_row_steps > 0 || at.starting_beside_rows.value_or(0) > 0) return false;
+  absl::MutexLock l(&mu_);
+  return std::all_of(threads_.begin(), threads_.end(), [](const ThreadState& t) { return t.rows == 0; });
+}
+
+// Until the soonest compute thread has a free row: 0 if one has room now.
+double AdmissionPolicy::WaitForRowSeconds() const {
+  std::vector<ThreadState> threads;
+  {
+    absl::MutexLock l(&mu_);
+    threads = threads_;
+  }
+  double wait_s = std::numeric_limits<double>::infinity();
+  for (const ThreadState& t : threads)
+    wait_s = std::min(wait_s, t.steps_until_free * steps_.StepSeconds(std::max(1, t.rows)));
+  return wait_s;
+}
+
+std::optional<CompletionEstimate> AdmissionPolicy::Estimate(int rows, int iterations, const AdmissionPoint& at) const {
+  if (!steps_.known()) return std::nullopt;
+  const int capacity = std::max(1, options_.max_batch_rows);
+  CompletionEstimate e;
+  e.iterations = iterations;
+  e.waves = std::max(1, (rows + capacity - 1) / capacity);
+  const int wave_rows = std::clamp(rows, 1, capacity);
+  e.idle = Idle(at);
+  if (e.idle) {
+    e.batch_rows = wave_rows;
+    e.step_s = steps_.UnloadedStepSeconds(e.batch_rows);
+    return e;
+  }
+  if (at.starting_beside_rows) {
+    e.batch_rows = std::min(capacity, *at.starting_beside_rows + wave_rows);
+  } else {
+    e.wait_s = WaitForRowSeconds();
+    const double full_batch_s = steps_.StepSeconds(capacity);
+    const double row_steps_per_s = std::max(1, options_.compute_threads) * capacity / full_batch_s;
+    e.queue_s = static_cast<double>(at.queued_row_steps) / row_steps_per_s;
+    // A call that waits for rows steps in a full batch; one that starts at once joins the
+    // least loaded thread's batch.
+    int least_rows = capacity;
+    {
+      absl::MutexLock l(&mu_);
+      for (const ThreadState& t : threads_)
+        if (t.steps_until_free == 0) least_rows = std::min(least_rows, t.rows);
+    }
+    const bool waits = at.queued_row_steps > 0 || e.wait_s > 0;
+    e.batch_rows = waits ? capacity : std::min(capacity, least_rows + wave_rows);
+  }
+  e.step_s = steps_.StepSeconds(e.batch_rows);
+  return e;
+}
+
+absl::Status AdmissionPolicy::Judge(Work& w, const AdmissionPoint& at) const {
+  const auto e = Estimate(w.total_rows(), w.schedule.iterations(), at);
+  if (!e) return absl::OkStatus();  // nothing measured yet: every call runs, and teaches
+  const bool arrival = !at.starting_beside_rows;
+  if (arrival) w.estimate_s = e->total_s();
+  if (!options_.reject_late || !w.deadline) return absl::OkStatus();
+  const auto now = clock_.Now();
+  const double margin = e->idle ? 1.0 : margin_.margin();
+  const double left_s = Seconds(*w.deadline - now);
+  if (e->total_s() * margin <= left_s) return absl::OkStatus();
+  const std::string terms = absl::StrFormat(
+      "%d x %d iterations at %.2f ms/step of %d rows%s", e->waves, e->iterations, e->step_s * 1e3, e->batch_rows,
+      e->idle ? ", unloaded" : "");
+  if (arrival)
+    return absl::DeadlineExceededError(absl::StrFormat(
+        "cannot finish before the deadline: estimated %.0f ms (%.0f ms until a batch row frees, %d queued row-steps "
+        "ahead taking %.0f ms, then %s) x %.2f margin, deadline in %.0f ms",
+        e->total_s() * 1e3, e->wait_s * 1e3, at.queued_row_steps, e->queue_s * 1e3, terms, margin, left_s * 1e3));
+  w.projected_s = Seconds(now - w.accepted) + e->total_s();
+  return absl::DeadlineExceededError(absl::StrFormat(
+      "cannot finish before the deadline: its %s need an estimated %.0f ms x %.2f margin, %.0f ms left after %.0f ms "
+      "queued; not started",
+      terms, e->total_s() * 1e3, margin, left_s * 1e3, Seconds(now - w.accepted) * 1e3));
+}
+
+}  // namespace equidiff::server

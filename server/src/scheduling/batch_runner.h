@@ -1,0 +1,86 @@
+// One compute thread's share of the scheduler: its DiffusionBatch and the requests admitted to
+// it. Between two diffusion steps it starts new requests (encoding their scenes once), fills
+// free rows, steps, harvests finished rows, sends snapshots and retires finished, cancelled and
+// expired requests. Used by one thread only, so it needs no lock.
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "equidiff/engine.h"
+#include "ops/metrics.h"
+#include "scheduling/admission_policy.h"
+#include "scheduling/work.h"
+
+namespace equidiff::server {
+
+class BatchRunner {
+ public:
+  // `finish` reports a request's end (after its rows have left the batch).
+  using FinishFn = std::function<void(Work&, const absl::Status&)>;
+  // `after_step` (may be empty) runs right after each diffusion step.
+  using StepHook = std::function<void(int rows)>;
+  // Reports every step and its state to `admission` (shared by every runner), which also
+  // judges each request again when it leaves the queue.
+  BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
+              const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step = {});
+
+  bool idle() const { return active_.empty(); }
+  int rows() const { return batch_.active(); }
+  int free_rows() const { return batch_.capacity() - batch_.active(); }
+  // Rows a newly started request could have: free rows less what the started requests are
+  // still waiting for, each counted only up to the share a newcomer would get (capacity /
+  // (started + 1)). So requests that fit start whole, first come first served, while a
+  // request bigger than its share cannot keep everyone else out.
+  int room() const;
+  // How many more requests may start: no more requests than rows.
+  int max_new_requests() const { return batch_.capacity() - static_cast<int>(active_.size()); }
+
+  // A request taken from the queue: rejected if it expired or was cancelled there or can no
+  // longer finish in time (AdmissionPolicy::Judge at its start), otherwise encoded and admitted.
+  void Start(std::shared_ptr<Work> work);
+  // Gives free rows to admitted requests with rows waiting, fairly: each free row goes to the
+  // request with the fewest rows in the batch (then the fewest finished, then the earliest
+  // admitted), so a small request starts at once beside a huge one instead of after it. A
+  // stream's rows go in together (Work::streams), before anyone else's.
+  void FillRows();
+  // One diffusion step, then harvest, snapshots and retirement.
+  void Step();
+  // The thread found nothing to run: the time until its next step is idleness, not overhead.
+  void NoteIdle() { last_step_end_.reset(); }
+  // Rows the started requests hold or are waiting for, up to the batch's capacity.
+  int committed_rows() const;
+  // Ends every admitted request with `status` (shutdown).
+  void AbortAll(const absl::Status& status);
+
+ private:
+  void Finish(Work& work, const absl::Status& status);
+  void AddRow(Work& work);  // its next waiting row
+  void Harvest();
+  void SendSnapshot(Work& work);
+  void Retire();
+  void ReportState();  // equidiff_active_rows and admission
+  void ReportToAdmission();
+
+  const Engine& engine_;
+  Metrics* metrics_;
+  const TimeSource& clock_;
+  const int index_;  // of this compute thread
+  AdmissionPolicy* admission_;
+  FinishFn finish_;
+  StepHook after_step_;
+  DiffusionBatch batch_;
+  std::vector<std::shared_ptr<Work>> active_;  // admitted, not finished
+  int reported_rows_ = 0;                      // this thread's part of equidiff_active_rows
+  // End of the previous step while the thread has stayed busy: what runs between two steps
+  // (intake, encoding new requests, harvesting) slows every row, so admission counts it. Reset
+  // whenever the thread runs out of requests, so the time it then waits is never counted.
+  std::optional<Clock::time_point> last_step_end_;
+};
+
+}  // namespace equidiff::server

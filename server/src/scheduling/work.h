@@ -1,0 +1,76 @@
+// One accepted request on its way through the scheduler: its prepared scenes, its rows'
+// progress, its deadline and cancellation flag, and the callbacks that report back to the
+// gRPC layer. Owned jointly (shared_ptr) by the handler and the scheduler. No protobuf here:
+// the service layer alone turns requests and results into messages.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
+#include "scheduling/clock.h"
+#include "equidiff/engine.h"
+#include "scheduling/prepared_request.h"
+
+namespace equidiff::server {
+
+struct Work {
+  PreparedRequest request;
+  std::optional<Clock::time_point> deadline;  // on the scheduler's clock
+  std::atomic<bool> cancelled{false};
+  std::atomic<bool> deadline_passed{false};  // gRPC cancelled the call because its deadline passed
+  Clock::time_point accepted;  // set by Scheduler::Submit
+  // Admission's estimate of acceptance to finish, in seconds (0: none made), and, for a call
+  // refused when it left the queue, when it would have finished: what EstimateMargin learns from.
+  double estimate_s = 0;
+  double projected_s = 0;
+
+  // Called on a scheduler thread. on_snapshot (optional) after every request.snapshot_every
+  // iterations; on_done exactly once, with OK and `samples` filled, or the error.
+  using States = std::vector<std::vector<std::vector<Point>>>;  // [target][sample][step]
+  std::function<void(const Work&, int iteration, int next_k, const States& states)> on_snapshot;
+  std::function<void(const absl::Status&, Work&)> on_done;
+
+  // Filled by the scheduler.
+  Schedule schedule;  // at Submit
+  // Written once by EnsureEncoded (work_encoding.h) under encoding.mu; read after it returned.
+  std::vector<SceneContext> contexts;
+  std::vector<Eigen::Matrix2f> noise_frames;  // per target: TargetNoiseFrame, as Engine::Run
+  struct Encoding {
+    absl::Mutex mu;  // held for the whole encoding, so a second caller waits for the first
+    bool done ABSL_GUARDED_BY(mu) = false;
+    absl::Status status ABSL_GUARDED_BY(mu);
+  } encoding;
+  std::atomic<bool> prefetch_claimed{false};  // the prefetch thread took it (or passed it over)
+  std::vector<std::vector<std::vector<Point>>> samples;  // [target][sample][step], world frame
+  std::vector<int> slots;  // per row (target * samples + i): batch slot, -1 if not running
+  int next_row = 0;        // rows below this have been admitted
+  int rows_done = 0;
+  int rows_running = 0;    // rows in the batch now
+  double queue_ms = 0, context_ms = 0, diffusion_ms = 0, total_ms = 0;
+  Clock::time_point diffusion_start;
+
+  int total_rows() const { return static_cast<int>(request.targets.size()) * request.samples; }
+  int rows_waiting() const { return total_rows() - next_row; }
+  // A streamed request's rows run together (all in one batch), so each snapshot is of every
+  // sample at the same iteration.
+  bool streams() const { return static_cast<bool>(on_snapshot); }
+  // What the request costs to run: rows x its sampler's iterations (schedule set at Submit).
+  int64_t row_steps() const { return static_cast<int64_t>(total_rows()) * schedule.iterations(); }
+};
+
+// gRPC cancels a call when its deadline passes, and our copy of the deadline (converted from
+// the system clock) can lag the real one by a little: a cancellation this close to the
+// deadline is reported as the deadline.
+inline constexpr auto kDeadlineSlack = std::chrono::milliseconds(20);
+
+inline bool Expired(const Work& w, Clock::time_point now) {
+  return w.deadline_passed ||
+         (w.deadline && (now > *w.deadline || (w.cancelled && now > *w.deadline - kDeadlineSlack)));
+}
+
+}  // namespace equidiff::server
