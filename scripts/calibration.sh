@@ -42,6 +42,9 @@ for stage in "${stages[@]}"; do
       /usr/bin/python3 scripts/fit_calibration.py "$res/calibration.json" \
         "fitted on us101t-val and i80t-val (time split), DDPM-200 and DDIM-20 pooled, 20 samples, 1000 scenes each (scripts/calibration.sh)" \
         "$b"/calibration/raw_{us101t,i80t}-val_{ddpm,ddim20}.dump.json | tee "$res/fit.log"
+      # The diagnostic that chose the form: each horizon's two scales fitted on their own (not shipped).
+      /usr/bin/python3 scripts/fit_calibration.py --free "$b/calibration/free.json" "per-horizon diagnostic" \
+        "$b"/calibration/raw_{us101t,i80t}-val_{ddpm,ddim20}.dump.json > "$res/fit_per_horizon.log"
       /usr/bin/python3 training/tools/set_calibration.py "$weights" "$res/calibration.json" ;;
     check)
       for s in ddpm ddim20; do for set in us101t i80t; do run calibrated "$set" val "$s" weights 1; done; done ;;

@@ -6,7 +6,8 @@ to bring the 95 % predictive ellipse to 0.95 and the
 predictive p90 / p50 distances to 0.90 / 0.50 coverage (squared misses, p50 weighted 1/4), each
 validation dump weighted equally (pass both files' dumps of both samplers for one calibration of all).
 Reproduces the C++ statistics (model/src/stats.cc) exactly. Prints the coverage before and after.
-usage: fit_calibration.py OUT.json NOTE DUMP.json [DUMP.json ...]"""
+--free fits each horizon's two scales on their own instead (the diagnostic that chose the form).
+usage: fit_calibration.py [--free] OUT.json NOTE DUMP.json [DUMP.json ...]"""
 import json
 import sys
 
@@ -57,7 +58,7 @@ def coverage(a, c, y, sa, sc):
             "p50": float(np.mean(dy <= predictive_percentile(d, 0.50)))}
 
 
-def main(out, note, dumps):
+def main(out, note, dumps, free=False):
     # Per horizon, the loss on a grid of (along, across) scales; then the calibration with the
     # along scale linear in the horizon and one across scale (per-horizon fits scatter without a
     # trend across the road and rise along it: docs/calibration.md), minimising the summed loss.
@@ -69,6 +70,11 @@ def main(out, note, dumps):
             for j, sc in enumerate(grid):
                 covs = [coverage(a, c, y, sa, sc) for a, c, y in data[h]]
                 loss[h, i, j] = sum(WEIGHTS[k] * (cv[k] - t) ** 2 for cv in covs for k, t in TARGETS.items())
+    if free:  # each horizon on its own
+        picks = [np.unravel_index(np.argmin(loss[h]), loss[h].shape) for h in range(5)]
+        cal = {"horizons_s": [1.0, 2.0, 3.0, 4.0, 5.0], "along": [float(grid[i]) for i, _ in picks],
+               "across": [float(grid[j]) for _, j in picks], "note": note}
+        return report_and_write(out, cal, dumps, data)
     best = None
     for i1 in range(len(grid)):
         for i5 in range(len(grid)):
@@ -80,6 +86,10 @@ def main(out, note, dumps):
     _, idx, j = best
     cal = {"horizons_s": [1.0, 2.0, 3.0, 4.0, 5.0], "along": [float(grid[i]) for i in idx],
            "across": [float(grid[j])] * 5, "note": note}
+    report_and_write(out, cal, dumps, data)
+
+
+def report_and_write(out, cal, dumps, data):
     report = []
     for h in range(5):
         for p, (a, c, y) in zip(dumps, data[h]):
@@ -94,6 +104,9 @@ def main(out, note, dumps):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 4:
+    args = sys.argv[1:]
+    free = bool(args) and args[0] == "--free"
+    args = args[1:] if free else args
+    if len(args) < 3:
         sys.exit(__doc__)
-    main(sys.argv[1], sys.argv[2], sys.argv[3:])
+    main(args[0], args[1], args[2:], free)
