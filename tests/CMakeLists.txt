@@ -297,3 +297,24 @@ if(DEBIAN_PYTHON)
     COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/readme_numbers_test.py ${CMAKE_SOURCE_DIR})
 endif()
 # --- end readme_numbers_test ---
+
+# ---- Issue 31: the web page in a real browser (docs/web-page.md) ----
+# web/scenes/ holds the example scenes byte for byte (the page's scene picker).
+add_test(NAME web_scenes_test
+  COMMAND ${CMAKE_COMMAND} -DREPO=${CMAKE_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_scenes_test.cmake)
+# Debian's Chromium, driven by playwright-core (tests/browser/package-lock.json; the test runs
+# npm ci there when node_modules is missing), against the real server's HTTP listener: drawing,
+# numbers against the JSON API, stream frames, a malformed scene, layout, contrast, keyboard,
+# metrics view; screenshots in web_page_test/. Skipped (77) where Chromium is absent or cannot start.
+find_program(EQUIDIFF_NODE NAMES node nodejs)
+if(EQUIDIFF_NODE)
+  add_test(NAME web_page_browser_test
+    COMMAND ${EQUIDIFF_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_page_test.mjs
+            --server $<TARGET_FILE:equidiff_server> --out ${CMAKE_CURRENT_BINARY_DIR}/web_page_test)
+else()
+  add_test(NAME web_page_browser_test
+    COMMAND sh -c "echo 'SKIP: node not found (scripts/install-deps.sh test installs nodejs, npm and chromium)'; exit 77")
+endif()
+set_tests_properties(web_page_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
+  ENVIRONMENT "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1;PUPPETEER_SKIP_DOWNLOAD=1")
+# ---- end issue 31 ----

@@ -1,0 +1,25 @@
+# web/scenes/ holds every example scene (examples/scenes/*.json) byte for byte, each listed in
+# web/scenes/index.json, and nothing else: the page's scene picker (docs/web-page.md).
+#   cmake -DREPO=<source dir> -P tests/browser/web_scenes_test.cmake
+file(GLOB examples RELATIVE "${REPO}/examples/scenes" "${REPO}/examples/scenes/*.json")
+file(GLOB copies RELATIVE "${REPO}/web/scenes" "${REPO}/web/scenes/*.json")
+list(REMOVE_ITEM copies index.json)
+list(SORT examples)
+list(SORT copies)
+if(NOT examples STREQUAL copies)
+  message(FATAL_ERROR "web/scenes/ has [${copies}], examples/scenes/ has [${examples}]: cp examples/scenes/*.json web/scenes/")
+endif()
+file(READ "${REPO}/web/scenes/index.json" index)
+foreach(f IN LISTS examples)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files "${REPO}/examples/scenes/${f}" "${REPO}/web/scenes/${f}"
+                  RESULT_VARIABLE differ)
+  if(differ)
+    message(FATAL_ERROR "web/scenes/${f} differs from examples/scenes/${f}: cp examples/scenes/*.json web/scenes/")
+  endif()
+  string(FIND "${index}" "\"${f}\"" at)
+  if(at EQUAL -1)
+    message(FATAL_ERROR "web/scenes/index.json does not list ${f}")
+  endif()
+endforeach()
+list(LENGTH examples n)
+message(STATUS "web/scenes/: ${n} example scenes, identical to examples/scenes/")
