@@ -127,12 +127,15 @@ export function renderCharts(container, series, nowMs) {
     let max = 0;
     for (const p of pts) for (const v of p[id]) if (Number.isFinite(v)) max = Math.max(max, v);
     max = max > 0 ? max * 1.1 : 1;
-    const X = (t) => L + w * (1 - (nowMs - t) / (WINDOW_S * 1000));
+    // The time axis grows with the data, from 30 s to the whole window.
+    const span = Math.min(WINDOW_S * 1000, Math.max(30000, nowMs - (pts[0]?.t ?? nowMs)));
+    const X = (t) => L + w * (1 - (nowMs - t) / span);
     const Y = (v) => T + h * (1 - v / max);
     svgEl('rect', { x: L, y: T, width: w, height: h, class: 'frame' }, svg);
     svgEl('text', { x: L - 4, y: T + 8, class: 'tick', 'text-anchor': 'end' }, svg).textContent = fmt(max);
     svgEl('text', { x: L - 4, y: T + h, class: 'tick', 'text-anchor': 'end' }, svg).textContent = '0';
-    svgEl('text', { x: L, y: 110 - 4, class: 'tick' }, svg).textContent = `−${WINDOW_S / 60} min`;
+    svgEl('text', { x: L, y: 110 - 4, class: 'tick' }, svg).textContent =
+      span >= 120000 ? `−${(span / 60000).toFixed(1)} min` : `−${Math.round(span / 1000)} s`;
     svgEl('text', { x: L + w, y: 110 - 4, class: 'tick', 'text-anchor': 'end' }, svg).textContent = 'now';
     lines.forEach(([, cls], k) => {
       const segs = [];
@@ -144,8 +147,12 @@ export function renderCharts(container, series, nowMs) {
       }
       if (cur.length) segs.push(cur);
       for (const s of segs) {
-        if (s.length === 1) s.push(s[0]);
-        svgEl('polyline', { points: s.join(' '), class: `series ${cls}` }, svg);
+        if (s.length === 1) {  // a lone point: a dot
+          const [x, y] = s[0].split(',');
+          svgEl('circle', { cx: x, cy: y, r: 1.8, class: `dot ${cls}` }, svg);
+        } else {
+          svgEl('polyline', { points: s.join(' '), class: `series ${cls}` }, svg);
+        }
       }
       const last = pts.at(-1)?.[id][k];
       const out = f.querySelectorAll('output')[k];

@@ -439,7 +439,7 @@ await check('the metrics view charts throughput, queue depth, active rows and la
   }, null, { timeout: 60000 });
   stop = true;
   await load;
-  assert.ok(await page.locator('#charts figure[data-metric="throughput"] polyline').count() >= 1);
+  assert.ok(await page.locator('#charts figure[data-metric="throughput"] :is(polyline, circle)').count() >= 1);
   await page.screenshot({ path: path.join(outDir, 'web-page-metrics.png'), fullPage: true });
 });
 
