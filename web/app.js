@@ -82,6 +82,8 @@ function readOptions() {
   const seedRaw = $('seed').value.trim();
   if (!/^\d{1,20}$/.test(seedRaw)) throw new SceneError('Seed must be a whole number ≥ 0');
   const opts = { sampler, ddimSteps, samples, seed: seedRaw };
+  // Sent as the HTTP API's X-Request-Timeout-Ms header, not in the body.
+  opts.deadlineMs = $('deadline').value.trim() === '' ? 0 : intField('deadline', 1, 3600000, 'Deadline');
   if ($('stream').checked) {
     const iters = sampler === 'SAMPLER_DDIM' ? ddimSteps : 200;
     opts.snapshotEvery = $('snapshot-every').value.trim() === ''
@@ -204,6 +206,7 @@ async function predict() {
   if (running) running.abort();
   const ctrl = new AbortController();
   running = ctrl;
+  svg.dataset.run = String(Number(svg.dataset.run ?? 0) + 1);  // which prediction data-state is about
   showError('');
   let scene, opts;
   try {
@@ -226,7 +229,10 @@ async function predict() {
   try {
     const res = await fetch(stream ? '/v1/predict:stream' : '/v1/predict', {
       method: 'POST',
-      headers: { 'Content-Type': 'application/json', Accept: stream ? 'text/event-stream' : 'application/json' },
+      headers: {
+        'Content-Type': 'application/json', Accept: stream ? 'text/event-stream' : 'application/json',
+        ...(opts.deadlineMs ? { 'X-Request-Timeout-Ms': String(opts.deadlineMs) } : {}),
+      },
       body: JSON.stringify(req),
       signal: ctrl.signal,
     });

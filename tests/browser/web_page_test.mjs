@@ -201,11 +201,13 @@ async function streamEvents(body) {
 }
 
 const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+page.setDefaultTimeout(120000);  // a sanitizer build's server is slow; every wait still ends on a state
 const consoleErrors = [];
 page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
 page.on('pageerror', (e) => consoleErrors.push(String(e)));
 
-async function setOptions(p, { sampler, ddimSteps, samples, seed, stream, snapshotEvery }) {
+async function setOptions(p, { sampler, ddimSteps, samples, seed, stream, snapshotEvery, deadlineMs }) {
+  await p.fill('#deadline', deadlineMs ? String(deadlineMs) : '');
   await p.selectOption('#sampler', sampler);
   await p.fill('#ddim-steps', String(ddimSteps));
   await p.fill('#samples', String(samples));
@@ -213,9 +215,14 @@ async function setOptions(p, { sampler, ddimSteps, samples, seed, stream, snapsh
   await p.setChecked('#stream', !!stream);
   await p.fill('#snapshot-every', snapshotEvery === undefined ? '' : String(snapshotEvery));
 }
-async function waitFinished(p) {
-  await p.waitForFunction(() => ['done', 'error'].includes(document.getElementById('plot').dataset.state) &&
-    document.getElementById('plot').dataset.state !== 'running');
+// Predict (by `how`: a click, or a key already focused) and wait for that run's end state.
+async function predictAndWait(p, how = () => p.click('#predict')) {
+  const run = Number(await p.$eval('#plot', (s) => s.dataset.run));
+  await how();
+  await p.waitForFunction((r) => {
+    const s = document.getElementById('plot').dataset;
+    return Number(s.run) > r && (s.state === 'done' || s.state === 'error');
+  }, run);
   return p.$eval('#plot', (s) => s.dataset.state);
 }
 
@@ -239,15 +246,14 @@ await check('keyboard: Tab reaches every control in order and Enter in a field s
     await page.keyboard.press('Tab');
     order.push(await page.evaluate(() => document.activeElement?.id || document.activeElement?.tagName));
   }
-  const want = ['scene-select', 'scene-file', 'scene-text', 'sampler', 'ddim-steps', 'samples', 'seed', 'stream', 'snapshot-every', 'predict'];
+  const want = ['scene-select', 'scene-file', 'scene-text', 'sampler', 'ddim-steps', 'samples', 'seed', 'deadline', 'stream', 'snapshot-every', 'predict'];
   assert.deepEqual(order.filter((id) => want.includes(id)).slice(0, want.length), want, `focus order: ${order.join(' ')}`);
   await page.focus('#tab-predict');
   for (const id of want.slice(0, want.indexOf('seed') + 1)) await page.keyboard.press('Tab');
   assert.equal(await page.evaluate(() => document.activeElement.id), 'seed');
   const outline = await page.evaluate(() => getComputedStyle(document.activeElement).outlineStyle + ' ' + getComputedStyle(document.activeElement).outlineWidth);
   assert.match(outline, /^solid [2-9]/, `focus style: ${outline}`);
-  await page.keyboard.press('Enter');
-  assert.equal(await waitFinished(page), 'done', await page.textContent('#error'));
+  assert.equal(await predictAndWait(page, () => page.keyboard.press('Enter')), 'done', await page.textContent('#error'));
 });
 
 await check('the drawing holds one path per sample, five 95 % regions, the mean, the truth and every agent', async () => {
@@ -344,8 +350,7 @@ await check('readable colours: every visible text is at least 4.5:1 against its 
 await check('a stream animates the denoising: more than one frame, one per snapshot plus the result', async () => {
   const o = { sampler: 'SAMPLER_DDPM', ddimSteps: 20, samples: 20, seed: 3, snapshotEvery: 25 };
   await setOptions(page, { ...o, stream: true });
-  await page.click('#predict');
-  assert.equal(await waitFinished(page), 'done', await page.textContent('#error'));
+  assert.equal(await predictAndWait(page), 'done', await page.textContent('#error'));
   const frames = Number(await page.$eval('#plot', (s) => s.dataset.frames));
   const events = await streamEvents(requestFor(sceneJson, o));
   const snapshots = events.filter((e) => e.snapshot).length;
@@ -363,10 +368,12 @@ await check('a stream animates the denoising: more than one frame, one per snaps
 
 await check('a stream shows its snapshots while it runs (an intermediate frame is on screen)', async () => {
   await setOptions(page, { sampler: 'SAMPLER_DDPM', ddimSteps: 20, samples: 20, seed: 4, stream: true, snapshotEvery: 20 });
+  const run = Number(await page.$eval('#plot', (s) => s.dataset.run));
   await page.click('#predict');
-  await page.waitForFunction(() => /denoising: \d+ iterations/.test(document.querySelector('#plot .frame-label')?.textContent ?? ''));
+  await page.waitForFunction((r) => Number(document.getElementById('plot').dataset.run) > r &&
+    /denoising: \d+ iterations/.test(document.querySelector('#plot .frame-label')?.textContent ?? ''), run);
   assert.equal(await page.locator('#plot path.sample').count(), 20);
-  assert.equal(await waitFinished(page), 'done');
+  await page.waitForFunction(() => document.getElementById('plot').dataset.state === 'done');
 });
 
 for (const [what, bad] of [['a non-finite value', 'NaN'], ['a value that is not a number ("abc")', 'abc']]) {
@@ -375,8 +382,7 @@ for (const [what, bad] of [['a non-finite value', 'NaN'], ['a value that is not 
     j.agents[0].history[3][0] = bad;
     await setOptions(page, { ...OPTS, stream: false });
     await page.fill('#scene-text', JSON.stringify(j));
-    await page.click('#predict');
-    assert.equal(await waitFinished(page), 'error');
+    assert.equal(await predictAndWait(page), 'error');
     const shown = await page.textContent('#error');
     const r = await post('/v1/predict', requestFor(j, OPTS));
     assert.equal(r.status, 400, r.text);
@@ -389,12 +395,26 @@ for (const [what, bad] of [['a non-finite value', 'NaN'], ['a value that is not 
   });
 }
 
+for (const stream of [false, true]) {
+  await check(`a deadline that passes says so with the server's code and message (${stream ? 'stream: error event' : 'HTTP 504'})`, async () => {
+    const o = { sampler: 'SAMPLER_DDPM', ddimSteps: 20, samples: 100, seed: 5, deadlineMs: 1 };
+    await page.fill('#scene-text', sceneText);
+    await setOptions(page, { ...o, stream, snapshotEvery: stream ? 50 : undefined });
+    assert.equal(await predictAndWait(page), 'error');
+    const shown = await page.textContent('#error');
+    assert.match(shown, /^The deadline passed before the prediction finished \(DEADLINE_EXCEEDED\): \S/);
+    const r = await fetch(`${base}/v1/predict`, { method: 'POST', body: JSON.stringify(requestFor(sceneJson, o)),
+      headers: { 'Content-Type': 'application/json', 'X-Request-Timeout-Ms': '1' } });
+    assert.equal(r.status, 504);
+    assert.equal((await r.json()).code, 'DEADLINE_EXCEEDED');
+  });
+}
+
 await check('layout at a phone width (375 px): the controls and the drawing stack, nothing overflows', async () => {
   await page.selectOption('#scene-select', SCENE_FILE);
   await page.waitForFunction((t) => document.getElementById('scene-text').value === t, sceneText);
   await setOptions(page, { ...OPTS, stream: false });
-  await page.click('#predict');
-  assert.equal(await waitFinished(page), 'done');
+  assert.equal(await predictAndWait(page), 'done');
   await page.setViewportSize({ width: 375, height: 800 });
   await page.waitForFunction(() => document.documentElement.clientWidth === 375);
   const f = await page.locator('#predict-form').boundingBox(), p = await page.locator('#plot').boundingBox();
