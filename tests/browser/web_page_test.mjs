@@ -308,8 +308,9 @@ await check('the numbers shown equal the JSON API\'s reply to the same request',
 
 await page.screenshot({ path: path.join(outDir, 'web-page-1280.png'), fullPage: true });
 
-await check('readable colours: every visible text is at least 4.5:1 against its background', async () => {
-  const bad = await page.evaluate(() => {
+// Visible texts under 4.5:1 against their background (WCAG AA for normal text).
+async function lowContrastTexts(page) {
+  return page.evaluate(() => {
     const rgb = (s) => { const m = s.match(/[\d.]+/g)?.map(Number) ?? [0, 0, 0, 0]; return { r: m[0], g: m[1], b: m[2], a: m.length > 3 ? m[3] : 1 }; };
     const lum = ({ r, g, b }) => { const f = (v) => { v /= 255; return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4; }; return 0.2126 * f(r) + 0.7152 * f(g) + 0.0722 * f(b); };
     const over = (top, bottom) => ({ r: top.r * top.a + bottom.r * (1 - top.a), g: top.g * top.a + bottom.g * (1 - top.a), b: top.b * top.a + bottom.b * (1 - top.a), a: 1 });
@@ -344,7 +345,10 @@ await check('readable colours: every visible text is at least 4.5:1 against its 
     }
     return out;
   });
-  assert.deepEqual(bad, []);
+}
+
+await check('readable colours: every visible text is at least 4.5:1 against its background', async () => {
+  assert.deepEqual(await lowContrastTexts(page), []);
 });
 
 await check('a stream animates the denoising: more than one frame, one per snapshot plus the result', async () => {
@@ -392,6 +396,7 @@ for (const [what, bad] of [['a non-finite value', 'NaN'], ['a value that is not 
     assert.ok(shown.includes(body.message), `shown: ${shown}\nserver: ${body.message}`);
     assert.match(shown, /refused the request \(INVALID_ARGUMENT\)/);
     assert.ok(await page.isVisible('#error'));
+    assert.deepEqual(await lowContrastTexts(page), [], 'contrast with the error shown');
   });
 }
 
@@ -460,6 +465,7 @@ await check('the metrics view charts throughput, queue depth, active rows and la
   stop = true;
   await load;
   assert.ok(await page.locator('#charts figure[data-metric="throughput"] :is(polyline, circle)').count() >= 1);
+  assert.deepEqual(await lowContrastTexts(page), [], 'contrast in the metrics view');
   await page.screenshot({ path: path.join(outDir, 'web-page-metrics.png'), fullPage: true });
 });
 
