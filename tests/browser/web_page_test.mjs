@@ -415,6 +415,26 @@ for (const stream of [false, true]) {
   });
 }
 
+await check('several targets: a selector picks each, and each has one path per sample and five regions', async () => {
+  const j = JSON.parse(readFileSync(path.join(repo, 'examples', 'scenes', 'us101-test-1.json'), 'utf8'));
+  delete j.target_ids;  // every agent with a full history is a target
+  await page.fill('#scene-text', JSON.stringify(j));
+  await setOptions(page, { ...OPTS, samples: 8, stream: false });
+  assert.equal(await predictAndWait(page), 'done', await page.textContent('#error'));
+  const r = await post('/v1/predict', requestFor(j, { ...OPTS, samples: 8 }));
+  const ids = JSON.parse(r.text).targets.map((t) => t.id);
+  assert.ok(ids.length >= 2, `targets: ${ids}`);
+  assert.ok(await page.isVisible('#target-select'));
+  assert.deepEqual(await page.$$eval('#target-select option', (o) => o.map((x) => x.value)), ids);
+  for (const id of ids) {
+    await page.selectOption('#target-select', id);
+    await page.waitForSelector(`#plot g.samples[data-target="${id}"]`);
+    assert.equal(await page.locator(`#plot g.samples[data-target="${id}"] path.sample`).count(), 8, id);
+    assert.equal(await page.locator(`#plot g.regions[data-target="${id}"] ellipse.region`).count(), 5, id);
+    assert.equal(await page.$eval('#stats', (t) => t.dataset.target), id);
+  }
+});
+
 await check('layout at a phone width (375 px): the controls and the drawing stack, nothing overflows', async () => {
   await page.selectOption('#scene-select', SCENE_FILE);
   await page.waitForFunction((t) => document.getElementById('scene-text').value === t, sceneText);
