@@ -249,6 +249,7 @@ async function predict() {
         } else if (ev.snapshot) {
           const snap = ev.snapshot;
           player.push(() => {
+            if (ctrl.signal.aborted) return;  // a newer prediction owns the drawing
             const id = $('target-select').value || ids[0];
             const t = (snap.targets ?? []).find((x) => x.id === id) ?? snap.targets?.[0];
             if (!t) return;
@@ -265,6 +266,7 @@ async function predict() {
         }
       });
       await player.drain();
+      if (ctrl.signal.aborted) return;
       if (streamError) throw new Error(streamError);
       if (!reply) throw new Error('the stream ended without a result');
     } else {
@@ -280,7 +282,7 @@ async function predict() {
     const n = reply.targets.length;
     setStatus(`Done: ${n} target${n === 1 ? '' : 's'}, ${opts.samples} samples each, ${reply.timings?.totalMs?.toFixed(1) ?? '?'} ms on the server.`);
   } catch (e) {
-    if (ctrl.signal.aborted && e.name === 'AbortError') return;
+    if (ctrl.signal.aborted) return;  // replaced by a newer prediction
     showError(e.name === 'TypeError' ? `Cannot reach the server (${e.message})` : e.message);
     setStatus('');
     svg.dataset.state = 'error';
