@@ -415,6 +415,17 @@ for (const stream of [false, true]) {
   });
 }
 
+await check('an uploaded scene file fills the scene text and predicts', async () => {
+  const f = path.join(repo, 'examples', 'scenes', 'us101-test-2.json');
+  await page.setInputFiles('#scene-file', f);
+  await page.waitForFunction((t) => document.getElementById('scene-text').value === t, readFileSync(f, 'utf8'));
+  assert.equal(await page.inputValue('#scene-select'), '');
+  await setOptions(page, { ...OPTS, stream: false });
+  assert.equal(await predictAndWait(page), 'done', await page.textContent('#error'));
+  assert.equal(await page.$eval('#stats', (t) => t.dataset.target), JSON.parse(readFileSync(f, 'utf8')).target_ids[0]);
+  assert.equal(await page.locator('#plot path.sample').count(), 20);
+});
+
 await check('several targets: a selector picks each, and each has one path per sample and five regions', async () => {
   const j = JSON.parse(readFileSync(path.join(repo, 'examples', 'scenes', 'us101-test-1.json'), 'utf8'));
   delete j.target_ids;  // every agent with a full history is a target
