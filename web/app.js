@@ -43,7 +43,10 @@ async function loadExample(file) {
   $('scene-text').value = await r.text();
 }
 
-$('scene-select').addEventListener('change', (e) => loadExample(e.target.value));
+$('scene-select').addEventListener('change', (e) => {
+  if (e.target.value) $('scene-file').value = '';
+  loadExample(e.target.value);
+});
 $('scene-file').addEventListener('change', async (e) => {
   const f = e.target.files?.[0];
   if (!f) return;
@@ -300,6 +303,13 @@ $('scene-text').addEventListener('keydown', (e) => {
   if (e.key === 'Enter' && (e.ctrlKey || e.metaKey)) { e.preventDefault(); predict(); }
 });
 $('target-select').addEventListener('change', drawFinal);
+// The drawing picks its size from its width (plot.js): redraw when that changes sides of 560 px.
+let wide = null;
+new ResizeObserver(() => {
+  const w = svg.clientWidth >= 560;
+  if (wide !== null && w !== wide && svg.dataset.state === 'done') drawFinal();
+  wide = w;
+}).observe(svg);
 
 // ---- tabs ----
 

@@ -3,8 +3,11 @@
 import { roadFrame, wholeSeconds } from './scene.js';
 
 const NS = 'http://www.w3.org/2000/svg';
-const W = 800, H = 440;
-const M = { left: 58, right: 16, top: 14, bottom: 46 };
+// The drawing's size in SVG units: narrower on a narrow screen, so that its text stays legible.
+function size(svg) {
+  return (svg.clientWidth || 800) < 560 ? { W: 420, H: 380 } : { W: 800, H: 440 };
+}
+const M = { left: 52, right: 12, top: 14, bottom: 46 };
 const MAX_LATERAL_EXAGGERATION = 6;
 
 function el(name, attrs = {}, parent = null) {
@@ -55,6 +58,8 @@ export function drawPlot(svg, data) {
   if (!target) return 1;
   const frame = roadFrame(target.history);
   const road = (p) => frame.toRoad(p);
+  const { W, H } = size(svg);
+  svg.setAttribute('viewBox', `0 0 ${W} ${H}`);
 
   const b = sceneBounds(scene, target, frame);
   const seconds = data.steps ? wholeSeconds(data.steps) : [];
@@ -88,7 +93,7 @@ export function drawPlot(svg, data) {
   // Grid and axes.
   const grid = el('g', { class: 'grid' }, svg);
   el('rect', { x: M.left, y: M.top, width: pw, height: ph, class: 'frame' }, grid);
-  const stepX = niceStep(x1 - x0, 8), stepY = niceStep(y1 - y0, 6);
+  const stepX = niceStep(x1 - x0, W / 100), stepY = niceStep(y1 - y0, H / 75);
   for (let v = Math.ceil(x0 / stepX) * stepX; v <= x1; v += stepX) {
     el('line', { x1: X(v), x2: X(v), y1: M.top, y2: M.top + ph, class: Math.abs(v) < 1e-9 ? 'axis' : 'gridline' }, grid);
     el('text', { x: X(v), y: M.top + ph + 16, class: 'tick', 'text-anchor': 'middle' }, grid).textContent = +v.toFixed(6);
@@ -135,10 +140,14 @@ export function drawPlot(svg, data) {
       }, rg);
     }
     el('path', { d: d([now, ...data.steps.map((s) => road(s.mean))]), class: 'mean', 'data-target': targetId }, g);
+    let lastLabel = null;
     for (const s of seconds) {
       const c = road(s.mean);
       el('circle', { cx: X(c.x), cy: Y(c.y), r: 3, class: 'mean-dot' }, g);
+      // A label only where it does not run into the previous one.
+      if (lastLabel && Math.hypot(X(c.x) - lastLabel.x, Y(c.y) - lastLabel.y) < 30) continue;
       el('text', { x: X(c.x), y: Y(c.y) - 8, class: 'mean-label', 'text-anchor': 'middle' }, g).textContent = `${s.t} s`;
+      lastLabel = { x: X(c.x), y: Y(c.y) };
     }
   }
   el('circle', { cx: X(0), cy: Y(0), r: 5, class: 'now' }, g);

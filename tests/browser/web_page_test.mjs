@@ -453,6 +453,10 @@ await check('layout at a phone width (375 px): the controls and the drawing stac
   assert.equal(await predictAndWait(page), 'done');
   await page.setViewportSize({ width: 375, height: 800 });
   await page.waitForFunction(() => document.documentElement.clientWidth === 375);
+  // The drawing redraws itself narrower (bigger text) on a narrow screen.
+  await page.waitForFunction(() => document.getElementById('plot').getAttribute('viewBox') === '0 0 420 380');
+  assert.equal(await page.locator('#plot path.sample').count(), 20);
+  assert.equal(await page.locator('#plot ellipse.region').count(), 5);
   const f = await page.locator('#predict-form').boundingBox(), p = await page.locator('#plot').boundingBox();
   assert.ok(p.y >= f.y + f.height - 1, `plot ${JSON.stringify(p)} below form ${JSON.stringify(f)}`);
   assert.ok(p.width > 300 && p.x >= 0 && p.x + p.width <= 375, `plot width ${JSON.stringify(p)}`);
@@ -461,6 +465,7 @@ await check('layout at a phone width (375 px): the controls and the drawing stac
   await page.screenshot({ path: path.join(outDir, 'web-page-375.png'), fullPage: true });
   await page.setViewportSize({ width: 1280, height: 800 });
   await page.waitForFunction(() => document.documentElement.clientWidth === 1280);
+  await page.waitForFunction(() => document.getElementById('plot').getAttribute('viewBox') === '0 0 800 440');
   const f2 = await page.locator('#predict-form').boundingBox(), p2 = await page.locator('#plot').boundingBox();
   assert.ok(p2.x >= f2.x + f2.width - 1 && p2.y < f2.y + f2.height, 'side by side at 1280 px');
   assert.ok(await page.evaluate(() => document.documentElement.scrollWidth) <= 1280);
