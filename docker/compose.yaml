@@ -11,6 +11,9 @@ services:
       - "9090:9090"
     # Threads: every CPU the container may use (affinity and CPU quota), unless flags say.
     command: ["--max_batch_rows", "320"]
+    # docker stops with SIGTERM, then SIGKILL after 10 s by default: leave room for the lame duck
+    # (--lame_duck_seconds, 5 s) and the drain (--drain_seconds, 10 s) (docs/serving.md#drain).
+    stop_grace_period: 20s
   loadtest:
     image: equidiff-serve:latest
     depends_on:

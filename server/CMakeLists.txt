@@ -33,7 +33,7 @@ target_link_libraries(equidiff_api PUBLIC equidiff_scheduler equidiff_proto gRPC
                       spdlog::spdlog nlohmann_json::nlohmann_json)
 target_compile_options(equidiff_api PRIVATE -Wall -Wextra)
 
-add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.cc src/ops/http_endpoint.cc)
+add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.cc src/ops/http_endpoint.cc src/ops/lifecycle.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_api equidiff_transport PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
 

@@ -318,3 +318,23 @@ endif()
 set_tests_properties(web_page_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
   ENVIRONMENT "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1;PUPPETEER_SKIP_DOWNLOAD=1")
 # ---- end issue 31 ----
+
+# --- Lame-duck shutdown, Kubernetes manifests, Python client package (issue 28, points 3, 5, 6) ---
+# The lifecycle states alone, then real server processes on loopback with the shipped weights:
+# SIGTERM's lame duck (NOT_SERVING, still serving), the drain and exit 0, and a rolling restart
+# of three replicas behind round_robin channels under load with no failed call.
+add_executable(lifecycle_test lifecycle_test.cc)
+target_link_libraries(lifecycle_test PRIVATE equidiff_server_lib GTest::gtest_main)
+add_test(NAME lifecycle_test COMMAND lifecycle_test)
+add_executable(lifecycle_process_test lifecycle_process_test.cc)
+target_link_libraries(lifecycle_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)
+target_compile_definitions(lifecycle_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_SCENE="${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json")
+add_dependencies(lifecycle_process_test equidiff_server)
+add_test(NAME lifecycle_process_test COMMAND lifecycle_process_test)
+set_tests_properties(lifecycle_process_test PROPERTIES TIMEOUT 600)
+add_test(NAME equidiff_server_lifecycle_help
+  COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:equidiff_server> -DFLAGS=lame_duck_seconds,drain_seconds
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
+# --- end issue 28, points 3, 5, 6 ---

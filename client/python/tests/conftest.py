@@ -20,7 +20,7 @@ def _env(name):
 
 def start_server(extra_args=()):
     proc = subprocess.Popen([_env("EQUIDIFF_SERVER"), "--weights", _env("EQUIDIFF_WEIGHTS"), "--address", "127.0.0.1:0",
-                             "--metrics_address", "", "--log_level", "warn", *extra_args],
+                             "--metrics_address", "", "--log_level", "warn", "--lame_duck_seconds", "0", *extra_args],
                             stdout=subprocess.PIPE, text=True)
     port, seen = read_port(proc)
     if port is None:

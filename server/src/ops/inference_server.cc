@@ -80,17 +80,34 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   SetHealth(*s->server_, true);
   s->service_->SetServing(true);
   s->serving_ = true;
+  s->lifecycle_.MoveTo(Lifecycle::State::kServing);
   spdlog::info("serving {} on port {} ({}; model {}, {} compute threads, max {} rows per batch)", weights_path,
                s->port_, DescribeTransport(options.tls), info.model_version, options.scheduler.compute_threads,
                options.scheduler.max_batch_rows);
   return s;
 }
 
-void InferenceServer::Shutdown(std::chrono::milliseconds grace) {
+void InferenceServer::Shutdown(std::chrono::milliseconds grace, std::chrono::milliseconds lame_duck) {
   std::call_once(shutdown_once_, [&] {
-    spdlog::info("shutting down: draining for up to {} ms", grace.count());
     serving_ = false;
     SetHealth(*server_, false);
+    if (lame_duck.count() > 0) {
+      lifecycle_.MoveTo(Lifecycle::State::kLameDuck, "health NOT_SERVING, calls still served");
+      const bool cut = lifecycle_.WaitOutLameDuck(lame_duck);
+      lifecycle_.MoveTo(Lifecycle::State::kDraining, cut ? "lame duck cut short by a second signal" : "lame duck over");
+      spdlog::info("shutting down: GOAWAY, draining for up to {} ms", grace.count());
+      acceptor_->Stop();
+      // Sends GOAWAY and waits for the running calls; at the deadline gRPC cancels what is left
+      // (the scheduler drops the cancelled rows at its next step) and waits for it to end.
+      server_->Shutdown(std::chrono::system_clock::now() + grace);
+      service_->SetServing(false);
+      scheduler_->Drain(scheduler_->clock().Now());
+      http_.reset();
+      lifecycle_.MoveTo(Lifecycle::State::kStopped);
+      return;
+    }
+    lifecycle_.MoveTo(Lifecycle::State::kDraining, "--lame_duck_seconds 0: new calls refused");
+    spdlog::info("shutting down: draining for up to {} ms", grace.count());
     service_->SetServing(false);
     const auto deadline = scheduler_->clock().Now() + grace;
     const bool drained = scheduler_->Drain(deadline);
@@ -98,7 +115,7 @@ void InferenceServer::Shutdown(std::chrono::milliseconds grace) {
     acceptor_->Stop();
     server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
     http_.reset();
-    spdlog::info("shut down");
+    lifecycle_.MoveTo(Lifecycle::State::kStopped);
   });
 }
 

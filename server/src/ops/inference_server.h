@@ -13,6 +13,7 @@
 #include "transport/connection_acceptor.h"
 #include "grpcpp/grpcpp.h"
 #include "ops/http_endpoint.h"
+#include "ops/lifecycle.h"
 #include "ops/metrics.h"
 #include "scheduling/scheduler.h"
 #include "api/service.h"
@@ -40,9 +41,13 @@ class InferenceServer {
   const Engine& engine() const { return *engine_; }
   Metrics& metrics() { return metrics_; }
 
-  // Health goes NOT_SERVING, new calls get UNAVAILABLE, running ones may finish until `grace`
-  // runs out (then they are cancelled), then the server stops. Safe to call more than once.
-  void Shutdown(std::chrono::milliseconds grace);
+  // Health goes NOT_SERVING at once. With `lame_duck` > 0 calls are still admitted and served
+  // for that long (LAME_DUCK), then the listening socket closes and GOAWAY tells clients to go
+  // elsewhere; with 0, new calls get UNAVAILABLE at once. Running calls may finish until `grace`
+  // runs out (then they are cancelled), then the server stops (lifecycle.h has the states).
+  // Safe to call more than once; blocks until STOPPED.
+  void Shutdown(std::chrono::milliseconds grace, std::chrono::milliseconds lame_duck = {});
+  Lifecycle& lifecycle() { return lifecycle_; }
   void Wait() { server_->Wait(); }
 
  private:
@@ -57,6 +62,7 @@ class InferenceServer {
   std::unique_ptr<HttpEndpoint> http_;
   int port_ = 0, metrics_port_ = 0;
   std::once_flag shutdown_once_;
+  Lifecycle lifecycle_;
 };
 
 }  // namespace equidiff::server

@@ -49,6 +49,9 @@ ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask f
 ABSL_FLAG(int, max_agents, 256, "most agents in one request");
 ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
 ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requests may finish");
+ABSL_FLAG(double, lame_duck_seconds, 5.0,
+          "on SIGTERM/SIGINT, how long health says NOT_SERVING while calls are still served (so load balancers move "
+          "traffic away) before GOAWAY and the drain; a second signal cuts it short; 0: refuse new calls at once");
 ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error, critical, off");
 ABSL_FLAG(std::string, ssl_cert, "", "PEM server certificate (chain): serve gRPC over TLS (with --ssl_key)");
 ABSL_FLAG(std::string, ssl_key, "", "PEM private key of --ssl_cert");
@@ -175,6 +178,11 @@ int main(int argc, char** argv) {
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
   o.precision = absl::GetFlag(FLAGS_precision);
   if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
+  const double lame_duck_s = absl::GetFlag(FLAGS_lame_duck_seconds), drain_s = absl::GetFlag(FLAGS_drain_seconds);
+  if (!(lame_duck_s >= 0) || !(drain_s >= 0)) {
+    std::fprintf(stderr, "--lame_duck_seconds %g --drain_seconds %g: expected 0 or more\n", lame_duck_s, drain_s);
+    return 2;
+  }
   auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
   if (!server.ok()) {
     spdlog::critical("cannot start: {}", server.status().ToString());
@@ -185,6 +193,15 @@ int main(int argc, char** argv) {
   int sig = 0;
   sigwait(&signals, &sig);
   spdlog::info("received signal {}", sig);
-  (*server)->Shutdown(std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_drain_seconds) * 1000)));
+  // Shutdown runs on its own thread (server/src/ops/lifecycle.h); here a second signal cuts the lame duck short.
+  std::thread stopping([&] {
+    (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(drain_s * 1000)),
+                        std::chrono::milliseconds(static_cast<int64_t>(lame_duck_s * 1000)));
+  });
+  const timespec poll{0, 100'000'000};
+  while (!(*server)->lifecycle().WaitUntilAtLeast(equidiff::server::Lifecycle::State::kDraining, std::chrono::milliseconds(0))) {
+    if (sigtimedwait(&signals, nullptr, &poll) > 0) (*server)->lifecycle().CutLameDuckShort();
+  }
+  stopping.join();
   return 0;
 }
