@@ -17,7 +17,7 @@ train_pkgs=(python3 python3-numpy python3-torch)
 sim_pkgs=(sumo sumo-tools python3 python3-numpy python3-matplotlib)
 test_pkgs=("${serve_pkgs[@]}" "${train_pkgs[@]}" "${sim_pkgs[@]}"
   git ca-certificates libgtest-dev libgmock-dev openssl clang libclang-rt-14-dev
-  python3-pytest python3-grpcio python3-protobuf
+  python3-pytest python3-grpcio python3-protobuf python3-yaml python3-pip python3-setuptools python3-wheel
   chromium nodejs npm)
 
 simulate=()

@@ -337,4 +337,7 @@ set_tests_properties(lifecycle_process_test PROPERTIES TIMEOUT 600)
 add_test(NAME equidiff_server_lifecycle_help
   COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:equidiff_server> -DFLAGS=lame_duck_seconds,drain_seconds
           -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
+# Every manifest under docker/k8s parses and agrees with the server's flags (python3-yaml; 77: skipped).
+add_test(NAME k8s_manifests_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/k8s_manifests_test.py ${CMAKE_SOURCE_DIR})
+set_tests_properties(k8s_manifests_test PROPERTIES SKIP_RETURN_CODE 77)
 # --- end issue 28, points 3, 5, 6 ---

@@ -11,3 +11,4 @@ spec:
   ports:
     - {name: grpc, port: 50051, targetPort: grpc}
     - {name: metrics, port: 9090, targetPort: metrics}
+    - {name: http, port: 8080, targetPort: http}
