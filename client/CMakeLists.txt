@@ -28,7 +28,7 @@ if(GRPC_PYTHON_PLUGIN)
     DEPENDS ${CMAKE_SOURCE_DIR}/proto/equidiff/v1/equidiff.proto
     COMMENT "Generating the Python client's stubs from equidiff.proto")
   set(py_outputs ${py_api}/equidiff_pb2.py ${py_api}/equidiff_pb2_grpc.py ${py_api}/__init__.py)
-  foreach(name __init__.py client.py)
+  foreach(name __init__.py client.py errors.py aio.py)
     set(src ${CMAKE_CURRENT_SOURCE_DIR}/python/equidiff_client/${name})
     add_custom_command(OUTPUT ${py_root}/equidiff_client/${name}
       COMMAND ${CMAKE_COMMAND} -E copy ${src} ${py_root}/equidiff_client/${name} DEPENDS ${src})

@@ -340,4 +340,24 @@ add_test(NAME equidiff_server_lifecycle_help
 # Every manifest under docker/k8s parses and agrees with the server's flags (python3-yaml; 77: skipped).
 add_test(NAME k8s_manifests_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/k8s_manifests_test.py ${CMAKE_SOURCE_DIR})
 set_tests_properties(k8s_manifests_test PROPERTIES SKIP_RETURN_CODE 77)
+# client/python as pip installs it, offline (Debian's pip, setuptools, wheel), then its tests
+# against the real server on that installed copy.
+if(DEBIAN_PYTHON)
+  execute_process(COMMAND ${DEBIAN_PYTHON} -c "import setuptools, wheel, pip, grpc, numpy, pytest"
+                  RESULT_VARIABLE py_pkg_missing OUTPUT_QUIET ERROR_QUIET)
+  if(py_pkg_missing EQUAL 0)
+    set(py_pip_target ${CMAKE_CURRENT_BINARY_DIR}/python_client_pip)
+    add_test(NAME python_client_pip_install
+      COMMAND ${DEBIAN_PYTHON} -m pip install --no-index --no-build-isolation --no-cache-dir --quiet --upgrade
+              --target ${py_pip_target} ${CMAKE_SOURCE_DIR}/client/python)
+    set_tests_properties(python_client_pip_install PROPERTIES FIXTURES_SETUP python_client_pip
+      ENVIRONMENT "PIP_ROOT_USER_ACTION=ignore")
+    add_test(NAME python_client_package
+      COMMAND ${DEBIAN_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/client/python/tests/test_package.py)
+    set_tests_properties(python_client_package PROPERTIES FIXTURES_REQUIRED python_client_pip ENVIRONMENT
+      "PYTHONPATH=${py_pip_target};EQUIDIFF_PIP_TARGET=${py_pip_target};EQUIDIFF_SERVER=$<TARGET_FILE:equidiff_server>;EQUIDIFF_CLIENT=$<TARGET_FILE:equidiff_client>;EQUIDIFF_WEIGHTS=${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors;EQUIDIFF_SCENES=${CMAKE_SOURCE_DIR}/examples/scenes")
+  else()
+    message(STATUS "python3-pip, -setuptools, -wheel, -grpcio, -numpy or -pytest missing: Python client package test skipped")
+  endif()
+endif()
 # --- end issue 28, points 3, 5, 6 ---

@@ -1,4 +1,6 @@
-"""The client: a channel to one or several servers, predict() and model_info()."""
+"""The client: a channel to one or several servers, predict(), predict_stream() and model_info().
+The asyncio twin (grpc.aio) is AsyncClient in aio.py; both build requests and read replies with
+the helpers here."""
 import ipaddress
 import json
 import secrets
@@ -8,21 +10,9 @@ import grpc
 import numpy as np
 
 from ._api import equidiff_pb2, equidiff_pb2_grpc
+from .errors import EquiDiffError, from_rpc_error  # noqa: F401  (EquiDiffError: the old import path)
 
 _SAMPLERS = {"ddpm": equidiff_pb2.SAMPLER_DDPM, "ddim": equidiff_pb2.SAMPLER_DDIM}
-
-
-class EquiDiffError(Exception):
-    """A call that failed: `code` is the grpc.StatusCode, `message` the server's (or channel's) text.
-
-    The server answers INVALID_ARGUMENT for a bad request (and names what is wrong),
-    RESOURCE_EXHAUSTED when its queue is full, DEADLINE_EXCEEDED past `deadline_s`,
-    UNAVAILABLE when it cannot be reached or is shutting down."""
-
-    def __init__(self, code, message):
-        super().__init__(f"{code.name}: {message}")
-        self.code = code
-        self.message = message
 
 
 @dataclass
@@ -41,6 +31,15 @@ class Prediction:
     seed: int                        # the seed used (give it back to reproduce the samples)
     timings_ms: dict = field(default_factory=dict)  # queue, context, diffusion, total (server side)
     model_version: str = ""
+
+
+@dataclass
+class Snapshot:
+    """One snapshot of a stream: every sample of every target part way through the denoising."""
+    iteration: int                   # sampler iterations done
+    diffusion_step: int              # the k the next iteration will use (-1 after the last)
+    target_ids: list
+    samples: np.ndarray              # (targets, samples, 25, 2) the samples' current state, world metres
 
 
 def _grpc_target(address):
@@ -71,13 +70,54 @@ def _history(agent_id, positions):
     return a
 
 
+def _channel_options():
+    return [("grpc.lb_policy_name", "round_robin")]
+
+
+def _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps, snapshot_every=0):
+    """A PredictRequest and the seed it uses (drawn when `seed` is None)."""
+    if sampler not in _SAMPLERS:
+        raise ValueError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
+    if isinstance(targets, str):
+        targets = [targets]
+    seed = secrets.randbits(63) if seed is None else int(seed)
+    request = equidiff_pb2.PredictRequest(samples_per_target=samples, seed=seed, sampler=_SAMPLERS[sampler],
+                                          ddim_steps=ddim_steps, return_samples=True, snapshot_every=snapshot_every,
+                                          target_ids=[str(t) for t in (targets or [])])
+    for agent_id, positions in agents.items():
+        agent = request.agents.add(id=str(agent_id))
+        for x, y in _history(agent_id, positions):
+            agent.history.add(x=x, y=y)
+        if timestamps is not None and agent_id in timestamps:
+            agent.timestamps.extend(float(s) for s in np.asarray(timestamps[agent_id]).ravel())
+    return request, seed
+
+
+def _model_info(info):
+    load = lambda text: json.loads(text) if text else None  # noqa: E731
+    return {"model_version": info.model_version, "config": load(info.config_json),
+            "weights_sha256": info.weights_sha256, "training_summary": load(info.training_summary),
+            "evaluation_summary": load(info.evaluation_summary), "max_samples": info.max_samples,
+            "max_agents": info.max_agents}
+
+
+def _stream_item(item, seed):
+    """A PredictStreamResponse as a Snapshot or, for the last one, the Prediction."""
+    if item.HasField("result"):
+        return _prediction(item.result, seed)
+    s = item.snapshot
+    samples = np.array([[[(p.x, p.y) for p in tr.points] for tr in t.samples] for t in s.targets], dtype=np.float64)
+    return Snapshot(iteration=s.iteration, diffusion_step=s.diffusion_step, target_ids=[t.id for t in s.targets],
+                    samples=samples)
+
+
 class Client:
     """A connection to an EquiDiff server (or several, comma-separated, balanced round robin).
 
     `credentials`: grpc.ssl_channel_credentials(...) for TLS; plaintext when None."""
 
     def __init__(self, address="127.0.0.1:50051", credentials=None):
-        options = [("grpc.lb_policy_name", "round_robin")]
+        options = _channel_options()
         target = _grpc_target(address)
         self._channel = (grpc.secure_channel(target, credentials, options) if credentials is not None
                          else grpc.insecure_channel(target, options))
@@ -102,39 +142,41 @@ class Client:
         samples: samples per target. sampler: "ddpm" (200 steps) or "ddim" (`ddim_steps` steps).
         seed: the noise seed (same request and seed, same samples); None draws one (see .seed).
         timestamps: optional mapping id -> (T,) seconds of each history row (checked by the server).
-        Returns a Prediction; raises EquiDiffError on a failed call, ValueError on arrays that
-        cannot form a request."""
-        if sampler not in _SAMPLERS:
-            raise ValueError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
-        if isinstance(targets, str):
-            targets = [targets]
-        seed = secrets.randbits(63) if seed is None else int(seed)
-        request = equidiff_pb2.PredictRequest(samples_per_target=samples, seed=seed, sampler=_SAMPLERS[sampler],
-                                              ddim_steps=ddim_steps, return_samples=True,
-                                              target_ids=[str(t) for t in (targets or [])])
-        for agent_id, positions in agents.items():
-            agent = request.agents.add(id=str(agent_id))
-            for x, y in _history(agent_id, positions):
-                agent.history.add(x=x, y=y)
-            if timestamps is not None and agent_id in timestamps:
-                agent.timestamps.extend(float(s) for s in np.asarray(timestamps[agent_id]).ravel())
+        Returns a Prediction; raises an EquiDiffError subclass (errors.py) on a failed call,
+        ValueError on arrays that cannot form a request."""
+        request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps)
         try:
             reply = self._stub.Predict(request, timeout=deadline_s)
         except grpc.RpcError as e:
-            raise EquiDiffError(e.code(), e.details()) from None
+            raise from_rpc_error(e) from None
         return _prediction(reply, seed)
+
+    def predict_stream(self, agents, targets=None, samples=20, sampler="ddpm", ddim_steps=20, seed=None,
+                       deadline_s=60.0, timestamps=None, snapshot_every=10):
+        """The same call as predict(), streamed: yields a Snapshot every `snapshot_every` sampler
+        iterations (the samples part way through denoising), then the final Prediction as the last
+        item. A stream needs all its rows (targets x samples) in one batch (the server's
+        --max_batch_rows). Raises an EquiDiffError subclass when the call fails, also mid-stream;
+        closing the generator early cancels the call."""
+        if snapshot_every < 0:
+            raise ValueError(f"snapshot_every must be >= 0, got {snapshot_every}")
+        request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps, snapshot_every)
+        call = self._stub.PredictStream(request, timeout=deadline_s)
+        try:
+            for item in call:
+                yield _stream_item(item, seed)
+        except grpc.RpcError as e:
+            raise from_rpc_error(e) from None
+        finally:
+            call.cancel()  # a no-op once the call has ended
 
     def model_info(self, deadline_s=10.0):
         """The server's model: version, config (dict), weights SHA-256, limits, training and evaluation summaries."""
         try:
             info = self._stub.GetModelInfo(equidiff_pb2.GetModelInfoRequest(), timeout=deadline_s)
         except grpc.RpcError as e:
-            raise EquiDiffError(e.code(), e.details()) from None
-        load = lambda text: json.loads(text) if text else None  # noqa: E731
-        return {"model_version": info.model_version, "config": load(info.config_json),
-                "weights_sha256": info.weights_sha256, "training_summary": load(info.training_summary),
-                "evaluation_summary": load(info.evaluation_summary), "max_samples": info.max_samples,
-                "max_agents": info.max_agents}
+            raise from_rpc_error(e) from None
+        return _model_info(info)
 
 
 def _prediction(reply, seed):
