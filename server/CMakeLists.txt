@@ -23,21 +23,26 @@ target_link_libraries(equidiff_scheduler PUBLIC equidiff_model equidiff_server_m
 target_compile_options(equidiff_scheduler PRIVATE -Wall -Wextra)
 
 add_library(equidiff_transport
-  src/transport/listen_address.cc src/transport/connection_acceptor.cc src/transport/tls_options.cc)
+  src/transport/listen_address.cc src/transport/connection_acceptor.cc src/transport/tls_options.cc
+  src/transport/http_listener.cc)
 target_include_directories(equidiff_transport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(equidiff_transport PUBLIC gRPC::grpc++ absl::status absl::strings spdlog::spdlog OpenSSL::SSL)
+target_link_libraries(equidiff_transport PUBLIC gRPC::grpc++ absl::status absl::strings spdlog::spdlog OpenSSL::SSL
+                      PkgConfig::HTTPLIB)
 target_compile_options(equidiff_transport PRIVATE -Wall -Wextra)
 
-add_library(equidiff_api src/api/request_parser.cc src/api/response_builder.cc src/api/service.cc)
+add_library(equidiff_api src/api/request_parser.cc src/api/response_builder.cc src/api/service.cc
+  src/api/predictor.cc src/api/trace_context.cc src/api/request_log.cc src/api/http_json_service.cc)
 target_link_libraries(equidiff_api PUBLIC equidiff_scheduler equidiff_proto gRPC::grpc++ gRPC::grpc++_reflection
                       spdlog::spdlog nlohmann_json::nlohmann_json)
 target_compile_options(equidiff_api PRIVATE -Wall -Wextra)
 
-add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.cc src/ops/http_endpoint.cc src/ops/lifecycle.cc)
+add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.cc src/ops/http_endpoint.cc src/ops/lifecycle.cc
+  src/ops/http_api.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_api equidiff_transport PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
 
 add_executable(equidiff_server src/ops/main.cc)
 target_link_libraries(equidiff_server PRIVATE equidiff_server_lib absl::flags absl::flags_parse absl::flags_usage)
 target_compile_definitions(equidiff_server PRIVATE
-  EQUIDIFF_DEFAULT_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
+  EQUIDIFF_DEFAULT_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_DEFAULT_WEB_DIR="${CMAKE_SOURCE_DIR}/web")

@@ -226,7 +226,7 @@ function(equidiff_help_test target flags)
     COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
 endfunction()
 equidiff_help_test(equidiff_server
-  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin")
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin,http_address,http_threads,http_timeout_seconds,web_dir,request_log")
 equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
 equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,scenes_json,name,precision")
@@ -361,3 +361,24 @@ if(DEBIAN_PYTHON)
   endif()
 endif()
 # --- end issue 28, points 3, 5, 6 ---
+
+# --- HTTP/JSON API, request logs and traces (issue 28, points 1 and 4; docs/http-api.md) ---
+# The real server on loopback with the shipped weights: HTTP equals gRPC bit for bit, streams,
+# errors and limits, slow and departed clients, deadlines, static files, TLS and mutual TLS
+# (certificates made by openssl at test time), the request log and the traceparent echo.
+add_executable(http_api_test http_api_test.cc)
+target_link_libraries(http_api_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+target_compile_definitions(http_api_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_MAKE_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/tls/make_certs.sh")
+add_test(NAME http_api_test COMMAND http_api_test)
+# The same API through curl and through Python's urllib, against the equidiff_server binary.
+if(DEBIAN_PYTHON)
+  foreach(client curl urllib)
+    add_test(NAME http_api_${client}_test
+      COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/http_api_clients_test.py $<TARGET_FILE:equidiff_server>
+              ${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors ${CMAKE_SOURCE_DIR} ${client})
+    set_tests_properties(http_api_${client}_test PROPERTIES SKIP_RETURN_CODE 77)
+  endforeach()
+endif()
+# --- end HTTP/JSON API ---

@@ -19,6 +19,20 @@ namespace {
 
 std::string CodeName(const absl::Status& s) { return absl::StatusCodeToString(s.code()); }
 
+// The caller's W3C traceparent taken up (or a fresh trace) and echoed in the initial metadata
+// with this call's span id; the record for the request log.
+RequestRecord BeginCall(const Predictor& predictor, grpc::CallbackServerContext* ctx, const char* method) {
+  const auto& md = ctx->client_metadata();
+  auto it = md.find("traceparent");
+  const TraceContext trace =
+      TraceFromHeader(it == md.end() ? std::string_view() : std::string_view(it->second.data(), it->second.size()));
+  ctx->AddInitialMetadata("traceparent", trace.Header());
+  std::string peer = ctx->peer();  // "ipv4:127.0.0.1:5000", "ipv6:[::1]:5000"
+  for (const char* prefix : {"ipv4:", "ipv6:"})
+    if (peer.rfind(prefix, 0) == 0) peer = peer.substr(5);
+  return predictor.Begin("grpc", method, std::move(peer), trace);
+}
+
 // Why gRPC cancelled a call: its deadline, or the client. The client's timer fires at its own
 // deadline, which is earlier than ours by the time the call took to arrive (tens of ms on a
 // loaded host), so a cancel within the last tenth of the call's timeout (20 ms .. 1 s) counts
@@ -39,6 +53,7 @@ class PredictReactor final : public grpc::ServerUnaryReactor {
   }
   void OnDone() override { delete this; }
   std::shared_ptr<Work> work;
+  RequestRecord record;
 
  private:
   grpc::CallbackServerContext* ctx_;
@@ -54,7 +69,8 @@ class PredictReactor final : public grpc::ServerUnaryReactor {
 class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   static constexpr int64_t kMaxPendingSnapshotBytes = 4 << 20;
-  StreamReactor(grpc::CallbackServerContext* ctx, Metrics* metrics) : ctx_(ctx), metrics_(metrics) {}
+  StreamReactor(grpc::CallbackServerContext* ctx, Metrics* metrics, const Predictor* predictor)
+      : ctx_(ctx), metrics_(metrics), predictor_(predictor) {}
   // False when the client is too far behind for another snapshot (it is then skipped).
   bool WantsSnapshot() {
     std::lock_guard<std::mutex> l(mu_);
@@ -103,11 +119,13 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     const std::string code = !cancelled_ ? absl::StatusCodeToString(static_cast<absl::StatusCode>(finish_.error_code()))
                              : deadline_ ? "DEADLINE_EXCEEDED"
                                          : "CANCELLED";
-    metrics_->RequestFinished(code, "PredictStream");
+    if (work) Predictor::Describe(*work, &record);
+    predictor_->Finished(std::move(record), code);
     metrics_->AddStreamBufferedBytes(-buffered_);
     delete this;
   }
   std::shared_ptr<Work> work;
+  RequestRecord record;
 
  private:
   struct Message {
@@ -133,6 +151,7 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   grpc::CallbackServerContext* ctx_;
   const std::chrono::system_clock::time_point accepted_ = std::chrono::system_clock::now();
   Metrics* metrics_;
+  const Predictor* predictor_;
   std::mutex mu_;
   std::deque<Message> pending_;
   grpc::ByteBuffer current_;
@@ -145,51 +164,42 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 }  // namespace
 
 EquiDiffService::EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info)
-    : engine_(engine), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)) {}
+    : engine_(engine), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)),
+      predictor_(engine, scheduler, metrics, info_.model_version, info_.limits) {}
 
 absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackServerContext* ctx,
-                                                                const grpc::ByteBuffer& bytes) {
-  if (!serving_) return absl::UnavailableError("server is not serving (starting or shutting down)");
+                                                                const grpc::ByteBuffer& bytes, RequestRecord* record) {
+  if (!predictor_.serving()) return absl::UnavailableError("server is not serving (starting or shutting down)");
   v1::PredictRequest request;
   if (auto s = DecodeRequest(bytes, &request); !s.ok()) return s;
-  auto prepared = ParseRequest(request, engine_.config(), info_.limits);
-  if (!prepared.ok()) return prepared.status();
-  auto work = std::make_shared<Work>();
-  work->request = std::move(*prepared);
-  const auto deadline = ctx->deadline();
-  if (deadline < std::chrono::system_clock::time_point::max() - std::chrono::hours(24 * 365))
-    work->deadline = scheduler_->clock().Now() +
-                     std::chrono::duration_cast<Clock::duration>(deadline - std::chrono::system_clock::now());
-  return work;
+  Predictor::Describe(request, record);
+  return predictor_.Prepare(request, ctx->deadline());
 }
 
 grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
                                                    grpc::ByteBuffer* response) {
   auto* reactor = new PredictReactor(ctx);
-  auto work = MakeWork(ctx, *request);
+  reactor->record = BeginCall(predictor_, ctx, "Predict");
+  auto work = MakeWork(ctx, *request, &reactor->record);
   if (!work.ok()) {
-    metrics_->RequestFinished(CodeName(work.status()), "Predict");
+    predictor_.Finished(std::move(reactor->record), work.status());
     spdlog::debug("Predict rejected: {}", work.status().ToString());
     reactor->Finish(ToGrpc(work.status()));
     return reactor;
   }
   reactor->work = *work;
-  const double dt = engine_.config().dt;
-  (*work)->on_done = [this, reactor, response, dt](const absl::Status& done, Work& w) {
-    absl::Status status = done;
-    if (status.ok()) {
-      v1::PredictResponse reply;
-      status = BuildResponse(w, dt, info_.model_version, &reply);  // INTERNAL if any number is not finite
-      if (status.ok()) *response = EncodeReply(reply);
-    }
-    metrics_->RequestFinished(CodeName(status), "Predict");
+  Predictor::Callbacks cb;
+  cb.on_done = [this, reactor, response](const absl::Status& status, v1::PredictResponse* reply) {
+    if (reply) *response = EncodeReply(*reply);
+    const Work& w = *reactor->work;
     spdlog::debug("Predict {} targets x {} samples: {} (queue {:.1f} ms, diffusion {:.1f} ms)", w.request.targets.size(),
                   w.request.samples, CodeName(status), w.queue_ms, w.diffusion_ms);
+    Predictor::Describe(w, &reactor->record);
+    predictor_.Finished(std::move(reactor->record), status);
     reactor->Finish(ToGrpc(status));
   };
-  if (auto s = scheduler_->Submit(*work); !s.ok()) {
-    (*work)->on_done = nullptr;
-    metrics_->RequestFinished(CodeName(s), "Predict");
+  if (auto s = predictor_.Submit(*work, std::move(cb)); !s.ok()) {
+    predictor_.Finished(std::move(reactor->record), s);
     reactor->Finish(ToGrpc(s));
   }
   return reactor;
@@ -197,45 +207,46 @@ grpc::ServerUnaryReactor* EquiDiffService::Predict(grpc::CallbackServerContext* 
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* EquiDiffService::PredictStream(grpc::CallbackServerContext* ctx,
                                                                            const grpc::ByteBuffer* request) {
-  auto* reactor = new StreamReactor(ctx, metrics_);  // counts the call when it ends
-  auto work = MakeWork(ctx, *request);
+  auto* reactor = new StreamReactor(ctx, metrics_, &predictor_);  // counts and logs the call when it ends
+  reactor->record = BeginCall(predictor_, ctx, "PredictStream");
+  auto work = MakeWork(ctx, *request, &reactor->record);
   if (!work.ok()) {
     reactor->Close(ToGrpc(work.status()));
     return reactor;
   }
-  reactor->work = *work;
-  const double dt = engine_.config().dt;
-  (*work)->on_snapshot = [reactor](const Work& w, int iteration, int next_k, const Work::States& states) {
-    if (!reactor->WantsSnapshot()) return;
-    v1::PredictStreamResponse msg;
-    BuildSnapshot(w, iteration, next_k, states, msg.mutable_snapshot());
-    reactor->Push(msg);
-  };
-  (*work)->on_done = [this, reactor, dt](const absl::Status& done, Work& w) {
-    absl::Status status = done;
-    if (status.ok()) {
+  Predictor::Callbacks cb;
+  cb.wants_snapshot = [reactor] { return reactor->WantsSnapshot(); };
+  cb.on_snapshot = [reactor](v1::PredictStreamResponse&& msg) { reactor->Push(msg); };
+  cb.on_done = [reactor](const absl::Status& status, v1::PredictResponse* reply) {
+    if (reply) {
       v1::PredictStreamResponse msg;
-      status = BuildResponse(w, dt, info_.model_version, msg.mutable_result());
-      if (status.ok()) reactor->Push(msg);
+      msg.mutable_result()->Swap(reply);
+      reactor->Push(msg);
     }
     reactor->Close(ToGrpc(status));
   };
-  if (auto s = scheduler_->Submit(*work); !s.ok()) {
-    (*work)->on_done = nullptr;
-    reactor->Close(ToGrpc(s));
-  }
+  reactor->work = *work;
+  if (auto s = predictor_.Submit(*work, std::move(cb)); !s.ok()) reactor->Close(ToGrpc(s));
   return reactor;
 }
 
 grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
                                                         grpc::ByteBuffer* reply) {
   auto* reactor = ctx->DefaultReactor();
+  RequestRecord record = BeginCall(predictor_, ctx, "GetModelInfo");
   v1::GetModelInfoRequest decoded;
   if (auto s = DecodeRequest(*request, &decoded); !s.ok()) {
-    metrics_->RequestFinished(CodeName(s), "GetModelInfo");
+    predictor_.Finished(std::move(record), s);
     reactor->Finish(ToGrpc(s));
     return reactor;
   }
+  *reply = EncodeReply(ModelInfoMessage());
+  predictor_.Finished(std::move(record), "OK");
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
+}
+
+v1::ModelInfo EquiDiffService::ModelInfoMessage() const {
   v1::ModelInfo info;
   v1::ModelInfo* response = &info;
   const auto& meta = engine_.metadata();
@@ -259,10 +270,7 @@ grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerCont
   response->set_step_threads(info_.engine.step_threads);
   if (!engine_.config().calibration.horizons_s.empty())
     response->set_calibration_json(CalibrationJson(engine_.config().calibration));
-  *reply = EncodeReply(info);
-  metrics_->RequestFinished("OK", "GetModelInfo");
-  reactor->Finish(grpc::Status::OK);
-  return reactor;
+  return info;
 }
 
 }  // namespace equidiff::server

@@ -9,6 +9,7 @@
 #include "equidiff/engine.h"
 #include "equidiff/v1/equidiff.grpc.pb.h"
 #include "ops/metrics.h"
+#include "api/predictor.h"
 #include "api/request_parser.h"
 #include "scheduling/scheduler.h"
 
@@ -29,8 +30,12 @@ using RawEquiDiffService = v1::EquiDiff::WithRawCallbackMethod_Predict<
 class EquiDiffService final : public RawEquiDiffService {
  public:
   EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
-  // While false every call gets UNAVAILABLE (not ready / draining).
-  void SetServing(bool serving) { serving_ = serving; }
+  // While false every call gets UNAVAILABLE (not ready / draining), over gRPC and HTTP alike.
+  void SetServing(bool serving) { predictor_.SetServing(serving); }
+  // The front door both transports call (predictor.h); the HTTP/JSON API shares this one.
+  Predictor& predictor() { return predictor_; }
+  // GetModelInfo's reply.
+  v1::ModelInfo ModelInfoMessage() const;
 
   grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
                                     grpc::ByteBuffer* response) override;
@@ -41,13 +46,14 @@ class EquiDiffService final : public RawEquiDiffService {
 
  private:
   // Validation and deadline shared by both prediction methods.
-  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request);
+  absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
+                                                 RequestRecord* record);
 
   const Engine& engine_;
   Scheduler* scheduler_;
   Metrics* metrics_;
   const ServiceInfo info_;
-  std::atomic<bool> serving_{false};
+  Predictor predictor_;
 };
 
 grpc::Status ToGrpc(const absl::Status& s);

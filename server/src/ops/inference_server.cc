@@ -65,6 +65,10 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
     s->http_ = std::move(*http);
     s->metrics_port_ = s->http_->port();
   }
+  if (auto st = s->StartHttpApiAndLog(options); !st.ok()) {
+    close(*listen_fd);
+    return st;
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -121,7 +125,36 @@ void InferenceServer::Shutdown(std::chrono::milliseconds grace, std::chrono::mil
 
 InferenceServer::~InferenceServer() {
   if (server_) Shutdown(std::chrono::milliseconds(0));
+  http_api_.reset();  // its handlers wait on the scheduler's calls: stopped before it
   scheduler_.reset();  // joins compute threads before the engine goes
+}
+
+// The request log (--request_log) and the HTTP/JSON API (--http_address), both off when empty.
+absl::Status InferenceServer::StartHttpApiAndLog(const ServerOptions& options) {
+  if (!options.request_log.empty()) {
+    auto log = RequestLog::Open(options.request_log, &metrics_);
+    if (!log.ok()) return log.status();
+    request_log_ = std::move(*log);
+    service_->predictor().SetRequestLog(request_log_.get());
+  }
+  if (options.http_address.empty()) return absl::OkStatus();
+  http_json_ = std::make_unique<HttpJsonService>(
+      &service_->predictor(), [svc = service_.get()] { return svc->ModelInfoMessage(); },
+      [this] { return serving_.load(); });
+  HttpListenerOptions h;
+  h.address = options.http_address;
+  h.tls = options.tls;
+  h.max_body_bytes = static_cast<size_t>(options.max_message_bytes);
+  h.timeout_seconds = options.http_timeout_seconds;
+  h.threads = options.http_threads;
+  h.web_dir = options.web_dir;
+  auto api = StartHttpApi(std::move(h), http_json_.get());
+  if (!api.ok()) return api.status();
+  http_api_ = std::move(*api);
+  http_port_ = http_api_->port();
+  spdlog::info("HTTP/JSON API on port {} ({}{}{})", http_port_, DescribeTransport(options.tls),
+               options.web_dir.empty() ? "" : "; web page from ", options.web_dir);
+  return absl::OkStatus();
 }
 
 }  // namespace equidiff::server

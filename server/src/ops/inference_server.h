@@ -12,6 +12,7 @@
 #include "equidiff/engine.h"
 #include "transport/connection_acceptor.h"
 #include "grpcpp/grpcpp.h"
+#include "ops/http_api.h"
 #include "ops/http_endpoint.h"
 #include "ops/lifecycle.h"
 #include "ops/metrics.h"
@@ -29,6 +30,13 @@ struct ServerOptions {
   Limits limits;
   int max_message_bytes = 4 << 20;
   Precision precision = Precision::kFp32;  // the denoiser's products (--precision; docs/precision.md)
+  // The HTTP/JSON API (docs/http-api.md): its own listener, TLS as the gRPC port (tls above),
+  // bodies up to max_message_bytes. Empty address = off.
+  std::string http_address;
+  int http_threads = 16;          // connections served at once
+  int http_timeout_seconds = 10;  // read and write timeout of each connection
+  std::string web_dir;            // GET / and /web/...: the browser page's files; empty = none
+  std::string request_log;        // "stderr" or a file: one JSON line per call; empty = off
 };
 
 class InferenceServer {
@@ -38,6 +46,7 @@ class InferenceServer {
 
   int port() const { return port_; }
   int metrics_port() const { return metrics_port_; }
+  int http_port() const { return http_port_; }  // the HTTP/JSON API's (0 when off)
   const Engine& engine() const { return *engine_; }
   Metrics& metrics() { return metrics_; }
 
@@ -52,15 +61,19 @@ class InferenceServer {
 
  private:
   InferenceServer() = default;
+  absl::Status StartHttpApiAndLog(const ServerOptions& options);
   std::unique_ptr<Engine> engine_;
   Metrics metrics_;
+  std::unique_ptr<RequestLog> request_log_;  // outlives the scheduler and the services, which write to it
   std::unique_ptr<Scheduler> scheduler_;
   std::unique_ptr<EquiDiffService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<ConnectionAcceptor> acceptor_;
   std::atomic<bool> serving_{false};  // what /healthz reports (declared before http_, which reads it)
   std::unique_ptr<HttpEndpoint> http_;
-  int port_ = 0, metrics_port_ = 0;
+  std::unique_ptr<HttpJsonService> http_json_;
+  std::unique_ptr<HttpListener> http_api_;
+  int port_ = 0, metrics_port_ = 0, http_port_ = 0;
   std::once_flag shutdown_once_;
   Lifecycle lifecycle_;
 };

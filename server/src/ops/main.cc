@@ -61,6 +61,17 @@ ABSL_FLAG(std::string, ssl_client_ca, "",
 ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
           "fp32, bf16 or int8: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning; "
           "int8 also AVX512-VNNI, else bf16)");
+// The HTTP/JSON API and request logs (docs/http-api.md).
+ABSL_FLAG(std::string, http_address, "",
+          "HTTP/JSON API listen address (POST /v1/predict, /v1/predict:stream, GET /v1/model, /healthz, the web page); "
+          "TLS as gRPC with --ssl_cert/--ssl_key/--ssl_client_ca; empty: off");
+ABSL_FLAG(int, http_threads, 16, "HTTP/JSON connections served at once (each call holds one for its duration)");
+ABSL_FLAG(int, http_timeout_seconds, 10, "read and write timeout of each HTTP/JSON connection");
+ABSL_FLAG(std::string, web_dir, EQUIDIFF_DEFAULT_WEB_DIR,
+          "folder served at GET / (index.html) and GET /web/... on --http_address; empty: none");
+ABSL_FLAG(std::string, request_log, "",
+          "one JSON line per call (gRPC and HTTP) to stderr or to this file (appended), written off the serving "
+          "threads (dropped and counted in equidiff_request_log_dropped_total when it cannot keep up); empty: off");
 
 namespace {
 
@@ -177,6 +188,16 @@ int main(int argc, char** argv) {
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
   o.precision = absl::GetFlag(FLAGS_precision);
+  o.http_address = absl::GetFlag(FLAGS_http_address);
+  o.http_threads = absl::GetFlag(FLAGS_http_threads);
+  o.http_timeout_seconds = absl::GetFlag(FLAGS_http_timeout_seconds);
+  o.web_dir = absl::GetFlag(FLAGS_web_dir);
+  o.request_log = absl::GetFlag(FLAGS_request_log);
+  if (o.http_threads < 1 || o.http_timeout_seconds < 1) {
+    std::fprintf(stderr, "--http_threads %d --http_timeout_seconds %d: expected 1 or more\n", o.http_threads,
+                 o.http_timeout_seconds);
+    return 2;
+  }
   if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
   const double lame_duck_s = absl::GetFlag(FLAGS_lame_duck_seconds), drain_s = absl::GetFlag(FLAGS_drain_seconds);
   if (!(lame_duck_s >= 0) || !(drain_s >= 0)) {

@@ -82,7 +82,10 @@ std::string Metrics::Render() const {
                   stream_snapshots_dropped_.load(), "\n",
                   "# HELP equidiff_contexts_prefetched_total Requests encoded while queued, off the compute threads.\n",
                   "# TYPE equidiff_contexts_prefetched_total counter\nequidiff_contexts_prefetched_total ",
-                  contexts_prefetched_.load(), "\n");
+                  contexts_prefetched_.load(), "\n",
+                  "# HELP equidiff_request_log_dropped_total Request log lines dropped because the log's queue was full.\n",
+                  "# TYPE equidiff_request_log_dropped_total counter\nequidiff_request_log_dropped_total ",
+                  request_log_dropped_.load(), "\n");
   return out;
 }
 

@@ -50,6 +50,8 @@ class Metrics {
   void AddStreamBufferedBytes(int64_t delta) { stream_buffered_bytes_ += delta; }
   void StreamSnapshotDropped() { stream_snapshots_dropped_ += 1; }
   void ContextPrefetched() { contexts_prefetched_ += 1; }
+  // A request log line dropped because the log's queue was full (api/request_log.h).
+  void RequestLogDropped() { request_log_dropped_ += 1; }
   // Set once before serving; rendered as equidiff_engine_info{...} 1.
   void SetEngineFacts(const EngineFacts& facts) { engine_ = facts; }
   std::string Render() const;
@@ -65,6 +67,7 @@ class Metrics {
   std::atomic<int64_t> stream_buffered_bytes_{0};
   std::atomic<uint64_t> stream_snapshots_dropped_{0};
   std::atomic<uint64_t> contexts_prefetched_{0};
+  std::atomic<uint64_t> request_log_dropped_{0};
 };
 
 }  // namespace equidiff::server
