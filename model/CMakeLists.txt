@@ -13,6 +13,7 @@ add_library(equidiff_model
   src/safetensors.cc
   src/model_params.cc
   src/scene.cc
+  src/scene_frame.cc
   src/encoder.cc
   src/denoiser.cc
   src/gemm.cc

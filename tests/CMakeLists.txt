@@ -170,13 +170,25 @@ add_test(NAME admission_test COMMAND admission_test)
 add_test(NAME server_layout_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server_layout_test.py)
 
 # The same through the real server process on the shipped weights: after idle, after kill -STOP.
-add_executable(admission_process_test admission_process_test.cc)
-target_link_libraries(admission_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)
+add_executable(admission_process_test admission_process_test.cc support/server_process.cc)
+target_link_libraries(admission_process_test PRIVATE equidiff_client_lib equidiff_test_support equidiff_proto gRPC::grpc++
+                      GTest::gtest_main)
 target_compile_definitions(admission_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
   EQUIDIFF_SCENE="${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json")
 add_dependencies(admission_process_test equidiff_server)
 add_test(NAME admission_process_test COMMAND admission_process_test)
+
+# The same samples in any frame (rotated 37 degrees, shifted by state-plane-sized offsets), in
+# fp32, bf16 and int8, through the real server on real US-101 targets.
+add_executable(frame_invariance_test frame_invariance_test.cc support/server_process.cc)
+target_link_libraries(frame_invariance_test PRIVATE equidiff_client_lib equidiff_test_support equidiff_data equidiff_proto gRPC::grpc++
+                      GTest::gtest_main)
+target_compile_definitions(frame_invariance_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_NGSIM_SUBSET="${EQUIDIFF_NGSIM_SUBSET}")
+add_dependencies(frame_invariance_test equidiff_server)
+add_test(NAME frame_invariance_test COMMAND frame_invariance_test)
 
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
@@ -298,26 +310,26 @@ if(DEBIAN_PYTHON)
 endif()
 # --- end readme_numbers_test ---
 
-# ---- Issue 31: the web page in a real browser (docs/web-page.md) ----
-# web/scenes/ holds the example scenes byte for byte (the page's scene picker).
-add_test(NAME web_scenes_test
-  COMMAND ${CMAKE_COMMAND} -DREPO=${CMAKE_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_scenes_test.cmake)
-# Debian's Chromium, driven by playwright-core (tests/browser/package-lock.json; the test runs
-# npm ci there when node_modules is missing), against the real server's HTTP listener: drawing,
-# numbers against the JSON API, stream frames, a malformed scene, layout, contrast, keyboard,
-# metrics view; screenshots in web_page_test/. Skipped (77) where Chromium is absent or cannot start.
-find_program(EQUIDIFF_NODE NAMES node nodejs)
-if(EQUIDIFF_NODE)
-  add_test(NAME web_page_browser_test
-    COMMAND ${EQUIDIFF_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_page_test.mjs
-            --server $<TARGET_FILE:equidiff_server> --out ${CMAKE_CURRENT_BINARY_DIR}/web_page_test)
-else()
-  add_test(NAME web_page_browser_test
-    COMMAND sh -c "echo 'SKIP: node not found (scripts/install-deps.sh test installs nodejs, npm and chromium)'; exit 77")
+# --- HTTP/JSON API, request logs and traces (issue 28, points 1 and 4; docs/http-api.md) ---
+# The real server on loopback with the shipped weights: HTTP equals gRPC bit for bit, streams,
+# errors and limits, slow and departed clients, deadlines, static files, TLS and mutual TLS
+# (certificates made by openssl at test time), the request log and the traceparent echo.
+add_executable(http_api_test http_api_test.cc)
+target_link_libraries(http_api_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+target_compile_definitions(http_api_test PRIVATE
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
+  EQUIDIFF_MAKE_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/tls/make_certs.sh")
+add_test(NAME http_api_test COMMAND http_api_test)
+# The same API through curl and through Python's urllib, against the equidiff_server binary.
+if(DEBIAN_PYTHON)
+  foreach(client curl urllib)
+    add_test(NAME http_api_${client}_test
+      COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/http_api_clients_test.py $<TARGET_FILE:equidiff_server>
+              ${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors ${CMAKE_SOURCE_DIR} ${client})
+    set_tests_properties(http_api_${client}_test PROPERTIES SKIP_RETURN_CODE 77)
+  endforeach()
 endif()
-set_tests_properties(web_page_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
-  ENVIRONMENT "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1;PUPPETEER_SKIP_DOWNLOAD=1")
-# ---- end issue 31 ----
+# --- end HTTP/JSON API ---
 
 # --- Lame-duck shutdown, Kubernetes manifests, Python client package (issue 28, points 3, 5, 6) ---
 # The lifecycle states alone, then real server processes on loopback with the shipped weights:
@@ -362,23 +374,23 @@ if(DEBIAN_PYTHON)
 endif()
 # --- end issue 28, points 3, 5, 6 ---
 
-# --- HTTP/JSON API, request logs and traces (issue 28, points 1 and 4; docs/http-api.md) ---
-# The real server on loopback with the shipped weights: HTTP equals gRPC bit for bit, streams,
-# errors and limits, slow and departed clients, deadlines, static files, TLS and mutual TLS
-# (certificates made by openssl at test time), the request log and the traceparent echo.
-add_executable(http_api_test http_api_test.cc)
-target_link_libraries(http_api_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
-target_compile_definitions(http_api_test PRIVATE
-  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
-  EQUIDIFF_MAKE_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/tls/make_certs.sh")
-add_test(NAME http_api_test COMMAND http_api_test)
-# The same API through curl and through Python's urllib, against the equidiff_server binary.
-if(DEBIAN_PYTHON)
-  foreach(client curl urllib)
-    add_test(NAME http_api_${client}_test
-      COMMAND ${DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/http_api_clients_test.py $<TARGET_FILE:equidiff_server>
-              ${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors ${CMAKE_SOURCE_DIR} ${client})
-    set_tests_properties(http_api_${client}_test PROPERTIES SKIP_RETURN_CODE 77)
-  endforeach()
+# ---- Issue 31: the web page in a real browser (docs/web-page.md) ----
+# web/scenes/ holds the example scenes byte for byte (the page's scene picker).
+add_test(NAME web_scenes_test
+  COMMAND ${CMAKE_COMMAND} -DREPO=${CMAKE_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_scenes_test.cmake)
+# Debian's Chromium, driven by playwright-core (tests/browser/package-lock.json; the test runs
+# npm ci there when node_modules is missing), against the real server's HTTP listener: drawing,
+# numbers against the JSON API, stream frames, a malformed scene, layout, contrast, keyboard,
+# metrics view; screenshots in web_page_test/. Skipped (77) where Chromium is absent or cannot start.
+find_program(EQUIDIFF_NODE NAMES node nodejs)
+if(EQUIDIFF_NODE)
+  add_test(NAME web_page_browser_test
+    COMMAND ${EQUIDIFF_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/web_page_test.mjs
+            --server $<TARGET_FILE:equidiff_server> --out ${CMAKE_CURRENT_BINARY_DIR}/web_page_test)
+else()
+  add_test(NAME web_page_browser_test
+    COMMAND sh -c "echo 'SKIP: node not found (scripts/install-deps.sh test installs nodejs, npm and chromium)'; exit 77")
 endif()
-# --- end HTTP/JSON API ---
+set_tests_properties(web_page_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
+  ENVIRONMENT "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1;PUPPETEER_SKIP_DOWNLOAD=1")
+# ---- end issue 31 ----

@@ -3,8 +3,6 @@
 // (kill -STOP, as a stopped container or a VM migration does) for 5 s in the middle of a call.
 // Both used to lock such calls out: the idle time and the pause were taken for compute.
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <string>
@@ -15,60 +13,11 @@
 #include "equidiff/v1/equidiff.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "scene_json.h"
+#include "support/server_process.h"
 
 namespace {
 
 using namespace std::chrono_literals;
-
-// The server binary on a loopback port the kernel picks, its output in a temporary file.
-class Server {
- public:
-  Server() {
-    std::string name = ::testing::TempDir() + "equidiff-admission-XXXXXX";
-    out_fd_ = mkstemp(name.data());
-    unlink(name.c_str());
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out_fd_, 1);
-      dup2(out_fd_, 2);
-      execl(EQUIDIFF_SERVER_BIN, EQUIDIFF_SERVER_BIN, "--weights=" EQUIDIFF_SHIPPED_WEIGHTS, "--address=127.0.0.1:0",
-            "--metrics_address=", static_cast<char*>(nullptr));
-      _exit(127);
-    }
-  }
-  ~Server() {
-    kill(pid_, SIGCONT);
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    close(out_fd_);
-  }
-  std::string Output() const {
-    std::string text;
-    char buf[4096];
-    for (off_t off = 0;;) {
-      const ssize_t n = pread(out_fd_, buf, sizeof(buf), off);
-      if (n <= 0) break;
-      text.append(buf, n);
-      off += n;
-    }
-    return text;
-  }
-  // The port from its "listening on port N" line (0 if it does not come within 60 s).
-  int Port() const {
-    for (int i = 0; i < 3000; ++i) {
-      const std::string out = Output();
-      const size_t at = out.find("listening on port ");
-      if (at != std::string::npos && out.find('\n', at) != std::string::npos) return std::stoi(out.substr(at + 18));
-      std::this_thread::sleep_for(20ms);
-    }
-    return 0;
-  }
-  pid_t pid() const { return pid_; }
-
- private:
-  pid_t pid_ = -1;
-  int out_fd_ = -1;
-};
 
 class AdmissionProcessTest : public ::testing::Test {
  protected:
@@ -97,7 +46,7 @@ class AdmissionProcessTest : public ::testing::Test {
     }
   }
 
-  Server server_;
+  equidiff::testing::ServerProcess server_{{"--weights=" EQUIDIFF_SHIPPED_WEIGHTS, "--address=127.0.0.1:0", "--metrics_address="}};
   std::unique_ptr<equidiff::v1::EquiDiff::Stub> stub_;
   equidiff::v1::PredictRequest request_;
 };

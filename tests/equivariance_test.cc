@@ -23,7 +23,13 @@ class EquivarianceTest : public ::testing::TestWithParam<double> {
     const double quarter = angle / (M_PI / 2);
     return std::abs(quarter - std::round(quarter)) < 1e-12 ? 1e-5 : 1e-4;
   }
-  void SetUp() override { engine_ = testing::LoadFixtureEngine(); ASSERT_NE(engine_, nullptr); }
+  // The network itself, in the caller's frame: the compute frame (scene_frame.h) would cancel the rotation.
+  void SetUp() override {
+    EngineOptions options;
+    options.world_frame = true;
+    engine_ = testing::LoadFixtureEngine(options);
+    ASSERT_NE(engine_, nullptr);
+  }
   std::unique_ptr<Engine> engine_;
 };
 

@@ -14,7 +14,9 @@ class ParityTest : public ::testing::Test {
  protected:
   void SetUp() override {
     fixture_ = testing::LoadFixture();
-    engine_ = testing::LoadFixtureEngine();
+    EngineOptions options;
+    options.world_frame = true;  // the twin computes in the caller's frame
+    engine_ = testing::LoadFixtureEngine(options);
     ASSERT_NE(engine_, nullptr);
     scenes_ = testing::FixtureScenes(fixture_);
   }

@@ -31,11 +31,12 @@ Point CalibrationHeading(const std::vector<Point>& h) {
     const double dx = h[n - 1].x - h[n - 6].x, dy = h[n - 1].y - h[n - 6].y, len = std::hypot(dx, dy);
     if (len >= 0.5) return {dx / len, dy / len};
   }
-  if (n >= 2) {
-    const double dx = h[n - 1].x - h[n - 2].x, dy = h[n - 1].y - h[n - 2].y, len = std::hypot(dx, dy);
+  for (size_t back : {size_t{1}, n - 1}) {  // its last displacement, then its whole history
+    if (n < 2 || back < 1) break;
+    const double dx = h[n - 1].x - h[n - 1 - back].x, dy = h[n - 1].y - h[n - 1 - back].y, len = std::hypot(dx, dy);
     if (len >= 1e-9) return {dx / len, dy / len};
   }
-  return {1, 0};
+  return {0, 0};  // it never moved: no heading, in any frame
 }
 
 absl::StatusOr<Calibration> ParseCalibration(const std::string& text) {
@@ -79,6 +80,9 @@ void ApplyCalibration(const Calibration& c, const std::vector<Point>& history, d
                       std::vector<std::vector<Point>>* samples) {
   if (samples->empty() || c.horizons_s.empty()) return;
   const Point u = CalibrationHeading(history), v = {-u.y, u.x};
+  // A target that never moved has no heading: its deviations are scaled alike in every direction
+  // (by the geometric mean of the two scales), so the answer does not depend on the map's axes.
+  const bool still = u.x == 0 && u.y == 0;
   const size_t n = samples->size(), steps = (*samples)[0].size();
   for (size_t t = 0; t < steps; ++t) {
     const auto [a, b] = c.ScalesAt(dt * (t + 1));
@@ -89,6 +93,11 @@ void ApplyCalibration(const Calibration& c, const std::vector<Point>& history, d
     my /= n;
     for (auto& s : *samples) {
       const double dx = s[t].x - mx, dy = s[t].y - my;
+      if (still) {
+        const double g = std::sqrt(a * b);
+        s[t] = {mx + g * dx, my + g * dy};
+        continue;
+      }
       const double da = a * (dx * u.x + dy * u.y), dc = b * (dx * v.x + dy * v.y);
       s[t] = {mx + da * u.x + dc * v.x, my + da * u.y + dc * v.y};
     }

@@ -115,7 +115,8 @@ void DiffusionBatch::Trajectory(int slot, std::vector<Point>& out) const {
   const SceneContext& ctx = *slots_[slot].spec.ctx;
   const bool residual = cfg.parameterisation == Parameterisation::kCvResidual;
   out.resize(cfg.future_len);
-  // Accumulate in float like the twin's cumsum, then place in the world frame in double.
+  // Accumulate in float like the twin's cumsum, then place in the world frame in double
+  // (from the compute frame, scene_frame.h).
   float sx = 0, sy = 0;
   const float scale = static_cast<float>(cfg.future_scale);
   for (int t = 0; t < cfg.future_len; ++t) {
@@ -126,7 +127,7 @@ void DiffusionBatch::Trajectory(int slot, std::vector<Point>& out) const {
     }
     sx += ox;
     sy += oy;
-    out[t] = {ctx.now.x + sx, ctx.now.y + sy};
+    out[t] = ctx.frame.ToWorld({ctx.now.x + sx, ctx.now.y + sy});
   }
 }
 

@@ -1,3 +1,4 @@
+#include "equidiff/noise_frame.h"
 #include "equidiff/encoder.h"
 
 #include <cmath>
@@ -164,6 +165,7 @@ SceneContext AssembleContext(const ModelParams& p, const Scene& scene, const Age
   const int n = static_cast<int>(scene.neighbours.size());
   SceneContext ctx;
   ctx.now = scene.target.back();
+  ctx.noise_frame = TargetNoiseFrame(scene.target);
   ctx.num_neighbours = n;
 
   Matrix h(d, n + 1);  // column 0: the target

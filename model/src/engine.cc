@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "equidiff/blas_threads.h"
+#include "equidiff/scene_frame.h"
 
 namespace equidiff {
 
@@ -36,6 +37,7 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::FromFile(SafetensorsFile file, c
   if (precision != Precision::kFp32)
     engine->bf16_ = Bf16DenoiserWeights::Pack(engine->params_, precision == Precision::kInt8);
   engine->metadata_ = std::move(file.metadata);
+  engine->world_frame_ = options.world_frame;
   return engine;
 }
 
@@ -51,7 +53,14 @@ absl::StatusOr<Schedule> Engine::MakeSchedule(const SamplerSpec& spec) const {
 
 absl::StatusOr<SceneContext> Engine::Encode(const Scene& scene) const {
   if (auto s = ValidateScene(scene, config()); !s.ok()) return s;
-  SceneContext ctx = EncodeScene(params_, scene);
+  if (world_frame_) {
+    SceneContext ctx = EncodeScene(params_, scene);
+    PackTokens(ctx);
+    return ctx;
+  }
+  const SceneFrame frame = SceneFrame::Of(scene);
+  SceneContext ctx = EncodeScene(params_, frame.ToLocal(scene));
+  ctx.frame = frame;
   PackTokens(ctx);
   return ctx;
 }
@@ -63,39 +72,48 @@ void Engine::PackTokens(SceneContext& ctx) const {
 absl::StatusOr<std::vector<SceneContext>> Engine::EncodeTargets(const std::vector<std::vector<Point>>& agents,
                                                                 const std::vector<TargetRef>& targets) const {
   const int n = static_cast<int>(agents.size());
+  // Each target's scene in its own compute frame (scene_frame.h), so its samples depend neither on
+  // the caller's frame nor on which other targets share the request.
   std::vector<Scene> scenes(targets.size());
-  std::vector<int> slot(n, -1);  // agent -> position in the GRU batch
-  std::vector<const std::vector<Point>*> tracks;
-  auto use = [&](int a) {
-    if (slot[a] < 0) {
-      slot[a] = static_cast<int>(tracks.size());
-      tracks.push_back(&agents[a]);
-    }
-  };
+  std::vector<SceneFrame> frames(targets.size());
   for (size_t t = 0; t < targets.size(); ++t) {
     const TargetRef& ref = targets[t];
     if (ref.agent < 0 || ref.agent >= n)
       return absl::InvalidArgumentError(absl::StrCat("targets[", t, "].agent: ", ref.agent, " is not in 0 .. ", n - 1));
-    scenes[t].target = agents[ref.agent];
+    Scene world{agents[ref.agent], {}};
     for (size_t j = 0; j < ref.neighbours.size(); ++j) {
       const int a = ref.neighbours[j];
       if (a < 0 || a >= n || a == ref.agent)
         return absl::InvalidArgumentError(absl::StrCat("targets[", t, "].neighbours[", j, "]: ", a,
                                                        " is not another agent's index"));
-      scenes[t].neighbours.push_back(agents[a]);
+      world.neighbours.push_back(agents[a]);
     }
-    if (auto s = ValidateScene(scenes[t], config()); !s.ok())
+    if (auto s = ValidateScene(world, config()); !s.ok())
       return absl::InvalidArgumentError(absl::StrCat("targets[", t, "]: ", s.message()));
-    use(ref.agent);
-    for (int a : ref.neighbours) use(a);
+    if (world_frame_) {
+      scenes[t] = std::move(world);
+      continue;
+    }
+    frames[t] = SceneFrame::Of(world);
+    scenes[t] = frames[t].ToLocal(world);
+  }
+  // Every track of every scene in one GRU batch: its fixed-order products give each track the
+  // bits it would get alone.
+  std::vector<const std::vector<Point>*> tracks;
+  std::vector<size_t> first(targets.size());
+  for (size_t t = 0; t < scenes.size(); ++t) {
+    first[t] = tracks.size();
+    tracks.push_back(&scenes[t].target);
+    for (const auto& nb : scenes[t].neighbours) tracks.push_back(&nb);
   }
   const std::vector<AgentEncoding> encoded = EncodeAgents(params_, tracks);
   std::vector<SceneContext> out;
   out.reserve(targets.size());
-  for (size_t t = 0; t < targets.size(); ++t) {
+  for (size_t t = 0; t < scenes.size(); ++t) {
     std::vector<const AgentEncoding*> nbrs;
-    for (int a : targets[t].neighbours) nbrs.push_back(&encoded[slot[a]]);
-    out.push_back(AssembleContext(params_, scenes[t], encoded[slot[targets[t].agent]], nbrs));
+    for (size_t j = 0; j < scenes[t].neighbours.size(); ++j) nbrs.push_back(&encoded[first[t] + 1 + j]);
+    out.push_back(AssembleContext(params_, scenes[t], encoded[first[t]], nbrs));
+    out.back().frame = frames[t];
     PackTokens(out.back());
   }
   return out;
@@ -120,15 +138,18 @@ absl::StatusOr<std::vector<JobResult>> Engine::Run(const std::vector<SampleJob>&
     schedules.push_back(std::move(*sch));
     results[j].samples.assign(jobs[j].num_samples, std::vector<Point>(config().future_len));
   }
+  // Each job's noise rotation into its compute frame (scene_frame.h): the target's heading frame
+  // as read there, or a world-frame draw (z -> z R for an explicit R) turned into that frame.
   std::vector<Eigen::Matrix2f> frames(jobs.size());
   for (size_t j = 0; j < jobs.size(); ++j) {
-    const Eigen::Matrix2f* rotation = nullptr;
-    if (jobs[j].rotate_noise) {
-      rotation = &jobs[j].noise_rotation;
-    } else if (jobs[j].noise_frame == NoiseFrame::kTargetHeading) {
-      frames[j] = TargetNoiseFrame(jobs[j].scene.target);
-      rotation = &frames[j];
-    }
+    const SceneFrame& f = contexts[j].frame;
+    Eigen::Matrix2f world_to_local;  // row vectors: z_local = z_world W
+    world_to_local << static_cast<float>(f.cos), static_cast<float>(-f.sin), static_cast<float>(f.sin),
+        static_cast<float>(f.cos);
+    if (jobs[j].rotate_noise) frames[j] = jobs[j].noise_rotation * world_to_local;
+    else if (jobs[j].noise_frame == NoiseFrame::kTargetHeading) frames[j] = contexts[j].noise_frame;
+    else frames[j] = world_to_local;
+    const Eigen::Matrix2f* rotation = &frames[j];
     for (int i = 0; i < jobs[j].num_samples; ++i)
       pending.push_back({&contexts[j], &schedules[j], jobs[j].seed, static_cast<uint64_t>(i), rotation,
                          (static_cast<uint64_t>(j) << 32) | static_cast<uint64_t>(i)});

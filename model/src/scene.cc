@@ -36,6 +36,10 @@ absl::Status ValidateScene(const Scene& scene, const ModelConfig& cfg) {
   return absl::OkStatus();
 }
 
+namespace {
+constexpr double kNeighbourGridMetres = 1e-4;
+}  // namespace
+
 std::vector<int> SelectNeighbourIndices(const std::vector<Point>& target,
                                         const std::vector<std::vector<Point>>& candidates,
                                         const ModelConfig& cfg) {
@@ -44,7 +48,9 @@ std::vector<int> SelectNeighbourIndices(const std::vector<Point>& target,
   for (size_t i = 0; i < candidates.size(); ++i) {
     if (candidates[i].empty()) continue;
     const Point p = candidates[i].back();
-    const double d = std::hypot(p.x - now.x, p.y - now.y);
+    // On a 0.1 mm grid, as the compute frame's coordinates (scene_frame.h): the same traffic in
+    // another frame differs by ~1e-9 m, which must not reorder near-equal distances.
+    const double d = std::round(std::hypot(p.x - now.x, p.y - now.y) / kNeighbourGridMetres) * kNeighbourGridMetres;
     if (d <= cfg.neighbour_radius) near.emplace_back(d, static_cast<int>(i));
   }
   std::stable_sort(near.begin(), near.end(),

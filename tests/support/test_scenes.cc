@@ -19,8 +19,8 @@ nlohmann::json LoadFixture() {
   return nlohmann::json::parse(in);
 }
 
-std::unique_ptr<Engine> LoadFixtureEngine() {
-  auto engine = Engine::Load(FixtureDir() + "/parity_weights.safetensors");
+std::unique_ptr<Engine> LoadFixtureEngine(const EngineOptions& options) {
+  auto engine = Engine::Load(FixtureDir() + "/parity_weights.safetensors", options);
   EXPECT_TRUE(engine.ok()) << engine.status();
   return engine.ok() ? std::move(*engine) : nullptr;
 }

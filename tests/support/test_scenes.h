@@ -15,7 +15,8 @@ namespace equidiff::testing {
 // Directory of the parity fixture: $EQUIDIFF_FIXTURE_DIR if set, else the committed one.
 std::string FixtureDir();
 nlohmann::json LoadFixture();
-std::unique_ptr<Engine> LoadFixtureEngine();
+// options.world_frame: the PyTorch twin's frame, for the parity tests.
+std::unique_ptr<Engine> LoadFixtureEngine(const EngineOptions& options = {});
 std::vector<Scene> FixtureScenes(const nlohmann::json& fixture);
 
 // A plausible highway scene around `origin` with `neighbours` tracks of random lengths.

@@ -28,7 +28,9 @@ struct Calibration {
 };
 
 // The heading frame the calibration uses: the target's last 1 s displacement when it is at least
-// 0.5 m, else its last displacement, else the x axis (as eval::MovingHeading, with that fallback).
+// 0.5 m, else its last displacement, else its displacement over its whole history (as
+// eval::MovingHeading, with those fallbacks); (0, 0) for a target that never moved, which
+// ApplyCalibration then scales alike in every direction, so no map axis enters.
 Point CalibrationHeading(const std::vector<Point>& history);
 
 // Parses the metadata entry "calibration" (JSON: {"horizons_s": [...], "along": [...],

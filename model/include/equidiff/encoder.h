@@ -8,13 +8,19 @@
 #include "absl/status/statusor.h"
 #include "equidiff/model_params.h"
 #include "equidiff/scene.h"
+#include "equidiff/scene_frame.h"
 
 namespace equidiff {
 
 struct Bf16SceneTokens;  // denoiser.h
 
 struct SceneContext {
-  Point now;                 // target position now, world frame
+  // The frame the scene was encoded in (scene_frame.h): samples go back to the world through it.
+  SceneFrame frame;
+  // The target's heading frame as a noise rotation, read off its history in `frame`
+  // (TargetNoiseFrame): identical numbers whatever the caller's frame.
+  Eigen::Matrix2f noise_frame = Eigen::Matrix2f::Identity();
+  Point now;                 // target position now, in `frame`
   int num_neighbours = 0;
   Vector c;                  // D, rotation invariant
   Matrix history;            // T x 2: target's history offsets / offset_scale

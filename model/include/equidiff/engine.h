@@ -53,6 +53,9 @@ struct EngineOptions {
   // EQUIDIFF_DISABLE_BF16 is set) gives an fp32 engine and one warning in the log; int8 where it
   // lacks AVX512-VNNI a bf16 one.
   Precision precision = Precision::kFp32;
+  // Compute in the caller's frame instead of each target's (scene_frame.h): only for the parity
+  // tests against the PyTorch twin, which computes in the caller's frame.
+  bool world_frame = false;
 };
 
 class Engine {
@@ -72,10 +75,8 @@ class Engine {
   absl::StatusOr<Schedule> MakeSchedule(const SamplerSpec& spec) const;
   // A scene's context for this engine's batches (a bf16 engine's carries its tokens in bf16).
   absl::StatusOr<SceneContext> Encode(const Scene& scene) const;
-  // Encodes each agent's history once (one batched GRU run over every agent some target uses)
-  // and then every target's scene from those encodings: the same contexts, bit for bit, as
-  // Encode on each target's scene, at the cost of one GRU per agent instead of one per
-  // (target, neighbour) pair.
+  // Every target's scene, each in its own compute frame, in one batched GRU run: the same
+  // contexts, bit for bit, as Encode on each target's scene.
   absl::StatusOr<std::vector<SceneContext>> EncodeTargets(const std::vector<std::vector<Point>>& agents,
                                                           const std::vector<TargetRef>& targets) const;
 
@@ -89,6 +90,7 @@ class Engine {
 
   ModelParams params_;
   std::unique_ptr<const Bf16DenoiserWeights> bf16_;  // packed once, shared by every batch
+  bool world_frame_ = false;                          // EngineOptions::world_frame
   std::map<std::string, std::string> metadata_;
 };
 

@@ -39,7 +39,7 @@ struct Work {
   Schedule schedule;  // at Submit
   // Written once by EnsureEncoded (work_encoding.h) under encoding.mu; read after it returned.
   std::vector<SceneContext> contexts;
-  std::vector<Eigen::Matrix2f> noise_frames;  // per target: TargetNoiseFrame, as Engine::Run
+  std::vector<Eigen::Matrix2f> noise_frames;  // per target: its heading frame in the compute frame, as Engine::Run
   struct Encoding {
     absl::Mutex mu;  // held for the whole encoding, so a second caller waits for the first
     bool done ABSL_GUARDED_BY(mu) = false;

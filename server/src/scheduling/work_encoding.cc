@@ -6,13 +6,13 @@ absl::Status EnsureEncoded(const Engine& engine, const TimeSource& clock, Work& 
   absl::MutexLock l(&w.encoding.mu);
   if (w.encoding.done) return w.encoding.status;
   const auto t0 = clock.Now();
-  // Each agent's GRU runs once for the whole request, shared by every target it is near.
+  // Every target's scene in its own compute frame, in one GRU batch (Engine::EncodeTargets).
   std::vector<TargetRef> refs;
   for (const auto& t : w.request.targets) refs.push_back(t.ref);
   auto contexts = engine.EncodeTargets(w.request.agents, refs);
   if (contexts.ok()) {
     w.contexts = std::move(*contexts);
-    for (const auto& t : w.request.targets) w.noise_frames.push_back(TargetNoiseFrame(w.request.agents[t.ref.agent]));
+    for (const auto& c : w.contexts) w.noise_frames.push_back(c.noise_frame);  // in the compute frame
   } else {
     w.encoding.status = contexts.status();
   }
