@@ -6,7 +6,10 @@
 #  2. open loop at 2x the saturation rate for SOAK_SECONDS, every call with a deadline of
 #     SOAK_DEADLINE seconds (default: twice the saturation p99 latency, so that the queue cannot
 #     absorb the overload and admission has to refuse);
-#  3. unloaded latency again once the overload has drained (recovery).
+#  3. unloaded latency again once the overload has drained (recovery);
+# then, after both samplers, SOAK_IDLE_SECONDS (60) of quiet followed by one minute's worth of
+# short-deadline calls (DDIM-10, one in flight, each with 3x the unloaded DDIM-10 latency as its
+# deadline, at least 50 ms): the admission estimate must not have locked them out (docs/admission.md).
 # Reports the server's RSS growth (VmRSS from /proc/PID/status), failed calls by kind (refused
 # at admission, refused when leaving the queue, expired after admission) with their p99 latency, goodput (OK completions/s) under overload against saturation, and recovery; whether the
 # server survived. Numbers go to $BUILD/bench/soak.md (docs/admission.md quotes a run).
@@ -56,6 +59,14 @@ print(next(l.split()[1] for l in u.urlopen('http://127.0.0.1:$metrics_port/metri
   echo "$sampler: recovery..." >&2
   $S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/${sampler}_recovery.json" >/dev/null || true
 done
+idle=${SOAK_IDLE_SECONDS:-60}
+S="$C --sampler ddim --ddim_steps 10"
+$S --deadline 30 --concurrency 1 --duration 5 --warmup 1 --json_out "$out/short_unloaded.json" >/dev/null || true
+short=$(/usr/bin/python3 -c "import json;r=json.load(open('$out/short_unloaded.json'))[0];print(max(0.05, 3 * r['latency_ms']['p50'] / 1e3))")
+echo "$short" > "$out/short_deadline"
+echo "idle for $idle s, then short-deadline calls ($short s)..." >&2
+sleep "$idle"  # the phase itself: the server is idle
+$S --deadline "$short" --concurrency 1 --duration 20 --warmup 0 --json_out "$out/short_after_idle.json" >/dev/null || true
 kill -0 $srv  # still alive: no crash
 /usr/bin/python3 - "$out" "${threads:-}" "$seconds" "$server_flags" <<'PY'
 import json, os, sys
@@ -79,6 +90,9 @@ for s in ("ddpm", "ddim"):
     lines.append(f"| {s} | {sat_ok:.2f} ({sat['latency_ms']['p99']:.0f}) | {dl:.1f} s | {ov['sent'] / ov['window_s']:.2f} | {good:.2f} | {good / sat_ok:.2f} | {kind('refused')} | "
                  f"{kind('not_started')} | {f['expired']['count'] + f['other']['count']} | {ov['latency_ms']['p99']:.0f} | {growth:+.1f} MiB | "
                  f"{u0['latency_ms']['p50']:.0f} / {u1['latency_ms']['p50']:.0f} | {float(open(f'{out}/{s}_margin').read()):.2f} |")
+sd, si = float(open(f"{out}/short_deadline").read()), ld("short_after_idle")
+lines += ["", f"After {os.environ.get('SOAK_IDLE_SECONDS', '60')} s idle: DDIM-10 calls with a {sd * 1e3:.0f} ms deadline (3x unloaded p50), one in flight for 20 s: "
+          f"{si['ok']} OK of {si['sent']}, {sum(v['count'] for v in si['failures'].values())} failed, p99 {si['latency_ms']['p99']:.1f} ms."]
 lines += ["", "Refused at admission: RESOURCE_EXHAUSTED (a bound) or DEADLINE_EXCEEDED \"cannot finish before the deadline\" "
           "when the call arrives; queued, then refused: DEADLINE_EXCEEDED \"not started\" when it leaves the queue; expired: "
           "the deadline passed during its diffusion (the load client's `failures`, client/src/load_test.h)."]

@@ -1,6 +1,6 @@
 # Sample client: predict, stream, load test, plots.
 add_library(equidiff_client_lib src/scene_json.cc src/svg_plot.cc src/load_test.cc src/channel.cc src/sampler_flag.cc
-            src/svg_chart.cc src/html_report.cc src/tls_credentials.cc)
+            src/svg_chart.cc src/html_report.cc src/tls_credentials.cc src/request_limits.cc)
 target_include_directories(equidiff_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(equidiff_client_lib PUBLIC equidiff_model equidiff_proto gRPC::grpc++ nlohmann_json::nlohmann_json
                       absl::strings absl::str_format)
@@ -28,7 +28,7 @@ if(GRPC_PYTHON_PLUGIN)
     DEPENDS ${CMAKE_SOURCE_DIR}/proto/equidiff/v1/equidiff.proto
     COMMENT "Generating the Python client's stubs from equidiff.proto")
   set(py_outputs ${py_api}/equidiff_pb2.py ${py_api}/equidiff_pb2_grpc.py ${py_api}/__init__.py)
-  foreach(name __init__.py client.py errors.py aio.py)
+  foreach(name __init__.py client.py errors.py aio.py limits.py)
     set(src ${CMAKE_CURRENT_SOURCE_DIR}/python/equidiff_client/${name})
     add_custom_command(OUTPUT ${py_root}/equidiff_client/${name}
       COMMAND ${CMAKE_COMMAND} -E copy ${src} ${py_root}/equidiff_client/${name} DEPENDS ${src})

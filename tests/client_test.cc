@@ -12,6 +12,7 @@
 #include "html_report.h"
 #include "ops/inference_server.h"
 #include "load_test.h"
+#include "request_limits.h"
 #include "sampler_flag.h"
 #include "scene_json.h"
 #include "svg_plot.h"
@@ -323,3 +324,48 @@ TEST(ClassifyFailure, TellsRefusalsFromExpiries) {
   EXPECT_EQ(ClassifyFailure({grpc::StatusCode::UNAVAILABLE, "connection refused"}), FailureKind::kOther);
   EXPECT_STREQ(equidiff::client::FailureKindName(FailureKind::kNotStarted), "not_started");
 }
+
+namespace equidiff::client {
+namespace {
+
+// The server's limits, checked before sending, with the status the server would answer.
+TEST(RequestLimitsTest, ARequestOverALimitIsRefusedNamingIt) {
+  v1::ModelInfo info;
+  info.set_max_agents(3);
+  info.set_max_samples(50);
+  info.set_max_request_rows(100);
+  info.set_max_stream_rows(40);
+  info.set_max_message_bytes(100000);
+  v1::PredictRequest r;
+  for (int a = 0; a < 2; ++a) {
+    auto* agent = r.add_agents();
+    agent->set_id("a" + std::to_string(a));
+    for (int i = 0; i < 15; ++i) agent->add_history()->set_x(i);
+  }
+  r.set_samples_per_target(20);  // 2 targets x 20 = 40 rows: within every limit
+  EXPECT_TRUE(CheckAgainstLimits(r, info, /*stream=*/true).ok());
+  r.set_samples_per_target(30);  // 60 rows: over the stream's 40, within a call's 100
+  EXPECT_TRUE(CheckAgainstLimits(r, info, false).ok());
+  EXPECT_THAT(std::string(CheckAgainstLimits(r, info, true).message()), HasSubstr("max_stream_rows is 40"));
+  r.set_samples_per_target(51);
+  const absl::Status samples = CheckAgainstLimits(r, info, false);
+  EXPECT_EQ(samples.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(samples.message()), HasSubstr("samples_per_target: 51 is outside 0 .. 50"));
+  r.set_samples_per_target(0);  // the server's default, 20 a target
+  r.add_target_ids("a0");
+  r.add_target_ids("a1");
+  r.add_target_ids("a0");
+  r.add_target_ids("a1");
+  r.add_target_ids("a0");
+  r.add_target_ids("a1");  // 6 x 20 = 120 rows
+  const absl::Status rows = CheckAgainstLimits(r, info, false);
+  EXPECT_EQ(rows.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(std::string(rows.message()), HasSubstr("120 sample rows, more than the server's max_request_rows=100"));
+  for (int a = 0; a < 2; ++a) r.add_agents()->set_id("b" + std::to_string(a));
+  EXPECT_THAT(std::string(CheckAgainstLimits(r, info, false).message()), HasSubstr("agents: 4 agents, at most 3"));
+  info.Clear();  // a server that reports no limits: nothing to check
+  EXPECT_TRUE(CheckAgainstLimits(r, info, true).ok());
+}
+
+}  // namespace
+}  // namespace equidiff::client

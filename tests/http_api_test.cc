@@ -252,6 +252,14 @@ TEST_F(HttpApiTest, ModelInfoAndHealth) {
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 200);
   EXPECT_EQ(res->body, "SERVING\n");
+  // The metrics on the page's own origin, for its charts.
+  res = c.Get("/metrics");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_NE(res->body.find("equidiff_queue_depth"), std::string::npos);
+  EXPECT_EQ(info.max_stream_rows(), 320);  // the limits a client can check before sending
+  EXPECT_GT(info.max_request_rows(), 0);
+  EXPECT_GT(info.max_message_bytes(), 0);
   res = c.Get("/v1/nothing");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 404);

@@ -27,6 +27,7 @@
 #include "tls_credentials.h"
 #include "html_report.h"
 #include "load_test.h"
+#include "request_limits.h"
 #include "sampler_flag.h"
 #include "scene_json.h"
 #include "svg_plot.h"
@@ -48,6 +49,8 @@ ABSL_FLAG(bool, json, false, "print the raw reply as JSON");
 ABSL_FLAG(std::string, save_scene, "", "write the scene as JSON here");
 ABSL_FLAG(int, every, 20, "stream: snapshot every this many iterations");
 ABSL_FLAG(double, deadline, 30, "per-request deadline, seconds");
+ABSL_FLAG(bool, check_limits, true,
+          "predict/stream: check the request against the server's limits (GetModelInfo) before sending it");
 ABSL_FLAG(int, concurrency, 8, "load: requests in flight (closed loop)");
 ABSL_FLAG(double, rate, 0, "load: requests per second (open loop; overrides --concurrency)");
 ABSL_FLAG(double, duration, 10, "load: measured seconds");
@@ -147,6 +150,14 @@ int Predict(bool stream) {
   auto channel = Channel();
   if (!channel.ok()) return Fail(channel.status().ToString());
   auto stub = v1::EquiDiff::NewStub(*channel);
+  if (absl::GetFlag(FLAGS_check_limits)) {
+    // A server that cannot answer this is left to answer the call itself.
+    grpc::ClientContext info_ctx;
+    info_ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ModelInfo info;
+    if (stub->GetModelInfo(&info_ctx, {}, &info).ok())
+      if (auto s = CheckAgainstLimits(req, info, stream); !s.ok()) return Fail(s.ToString());
+  }
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<int>(absl::GetFlag(FLAGS_deadline) * 1000)));
   v1::PredictResponse resp;

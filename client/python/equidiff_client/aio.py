@@ -12,6 +12,7 @@ import grpc.aio
 
 from ._api import equidiff_pb2, equidiff_pb2_grpc
 from .client import _build_request, _channel_options, _grpc_target, _model_info, _prediction, _stream_item
+from . import limits
 from .errors import from_rpc_error
 
 
@@ -19,9 +20,11 @@ class AsyncClient:
     """A grpc.aio channel to an EquiDiff server (or several, comma-separated, balanced round robin).
 
     Make it inside a running event loop. `credentials`: grpc.ssl_channel_credentials(...) for TLS;
-    plaintext when None."""
+    plaintext when None. `check_limits`: as Client's."""
 
-    def __init__(self, address="127.0.0.1:50051", credentials=None):
+    def __init__(self, address="127.0.0.1:50051", credentials=None, check_limits=True):
+        self._check_limits = check_limits
+        self._limits = None
         target = _grpc_target(address)
         options = _channel_options()
         self._channel = (grpc.aio.secure_channel(target, credentials, options) if credentials is not None
@@ -41,6 +44,7 @@ class AsyncClient:
                       deadline_s=30.0, timestamps=None):
         """As Client.predict; returns a Prediction."""
         request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps)
+        await self._check(request, stream=False)
         try:
             reply = await self._stub.Predict(request, timeout=deadline_s)
         except grpc.RpcError as e:
@@ -53,6 +57,7 @@ class AsyncClient:
         if snapshot_every < 0:
             raise ValueError(f"snapshot_every must be >= 0, got {snapshot_every}")
         request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps, snapshot_every)
+        await self._check(request, stream=True)
         call = self._stub.PredictStream(request, timeout=deadline_s)
         try:
             async for item in call:
@@ -61,6 +66,13 @@ class AsyncClient:
             raise from_rpc_error(e) from None
         finally:
             call.cancel()
+
+    async def _check(self, request, stream):
+        if not self._check_limits:
+            return
+        if self._limits is None:
+            self._limits = {k: v for k, v in (await self.model_info()).items() if k.startswith("max_")}
+        limits.check(request, self._limits, stream)
 
     async def model_info(self, deadline_s=10.0):
         """As Client.model_info."""

@@ -10,6 +10,7 @@ import grpc
 import numpy as np
 
 from ._api import equidiff_pb2, equidiff_pb2_grpc
+from . import limits
 from .errors import EquiDiffError, from_rpc_error  # noqa: F401  (EquiDiffError: the old import path)
 
 _SAMPLERS = {"ddpm": equidiff_pb2.SAMPLER_DDPM, "ddim": equidiff_pb2.SAMPLER_DDIM}
@@ -97,8 +98,7 @@ def _model_info(info):
     load = lambda text: json.loads(text) if text else None  # noqa: E731
     return {"model_version": info.model_version, "config": load(info.config_json),
             "weights_sha256": info.weights_sha256, "training_summary": load(info.training_summary),
-            "evaluation_summary": load(info.evaluation_summary), "max_samples": info.max_samples,
-            "max_agents": info.max_agents}
+            "evaluation_summary": load(info.evaluation_summary), **limits.limits_of(info)}
 
 
 def _stream_item(item, seed):
@@ -114,9 +114,14 @@ def _stream_item(item, seed):
 class Client:
     """A connection to an EquiDiff server (or several, comma-separated, balanced round robin).
 
-    `credentials`: grpc.ssl_channel_credentials(...) for TLS; plaintext when None."""
+    `credentials`: grpc.ssl_channel_credentials(...) for TLS; plaintext when None.
+    `check_limits`: check each request against the server's limits (fetched once with
+    model_info) before sending it, raising the error the server would answer."""
 
-    def __init__(self, address="127.0.0.1:50051", credentials=None):
+    def __init__(self, address="127.0.0.1:50051", credentials=None, check_limits=True):
+        self._check_limits = check_limits
+        self._limits = None
+        self._address = address
         options = _channel_options()
         target = _grpc_target(address)
         self._channel = (grpc.secure_channel(target, credentials, options) if credentials is not None
@@ -145,6 +150,7 @@ class Client:
         Returns a Prediction; raises an EquiDiffError subclass (errors.py) on a failed call,
         ValueError on arrays that cannot form a request."""
         request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps)
+        self._check(request, stream=False)
         try:
             reply = self._stub.Predict(request, timeout=deadline_s)
         except grpc.RpcError as e:
@@ -161,6 +167,7 @@ class Client:
         if snapshot_every < 0:
             raise ValueError(f"snapshot_every must be >= 0, got {snapshot_every}")
         request, seed = _build_request(agents, targets, samples, sampler, ddim_steps, seed, timestamps, snapshot_every)
+        self._check(request, stream=True)
         call = self._stub.PredictStream(request, timeout=deadline_s)
         try:
             for item in call:
@@ -169,6 +176,13 @@ class Client:
             raise from_rpc_error(e) from None
         finally:
             call.cancel()  # a no-op once the call has ended
+
+    def _check(self, request, stream):
+        if not self._check_limits:
+            return
+        if self._limits is None:
+            self._limits = {k: v for k, v in self.model_info().items() if k.startswith("max_")}
+        limits.check(request, self._limits, stream)
 
     def model_info(self, deadline_s=10.0):
         """The server's model: version, config (dict), weights SHA-256, limits, training and evaluation summaries."""

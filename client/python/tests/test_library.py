@@ -33,7 +33,11 @@ def test_shapes_values_and_statistics_of_a_real_prediction(client, scene_paths):
     for t in range(25):
         np.testing.assert_allclose(p.cov[0, t], np.cov(p.samples[0, :, t, :], rowvar=False), rtol=1e-9, atol=1e-9)
     dist = np.linalg.norm(p.samples[0] - p.mean[0][None], axis=-1)
-    np.testing.assert_allclose(p.distance_percentiles[0, :, 0], np.percentile(dist, 50, axis=0), atol=1e-9)
+    # Predictive percentiles (docs/calibration.md): rank q (n + 1) among the n distances, widened
+    # by sqrt((n + 1) / (n - 1)) for the spread of a new draw about the estimated mean.
+    n = dist.shape[0]
+    predictive_p50 = np.percentile(dist, 50, axis=0, method="weibull") * np.sqrt((n + 1) / (n - 1))
+    np.testing.assert_allclose(p.distance_percentiles[0, :, 0], predictive_p50, atol=1e-9)
     assert (p.ellipse95[..., 0] >= p.ellipse95[..., 1]).all() and (p.ellipse95[..., 1] >= 0).all()
     assert p.num_neighbours.tolist() == [len(agents) - 1]
     assert p.seed == 3 and p.model_version.startswith("equidiff-")

@@ -70,12 +70,37 @@ def test_typed_errors_carry_the_servers_message(client, scene_paths):
     many, _, _ = load_scene(scene_paths[1])
     full = [k for k, v in many.items() if len(v) >= 15]
     assert len(full) * 100 > 320
-    with pytest.raises(Overloaded) as e:
-        list(client.predict_stream(many, targets=full, samples=100, sampler="ddim", ddim_steps=4))
+    with Client(client_address(client), check_limits=False) as unchecked:  # the server's own answer
+        with pytest.raises(Overloaded) as e:
+            list(unchecked.predict_stream(many, targets=full, samples=100, sampler="ddim", ddim_steps=4))
     assert e.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED and "max_batch_rows" in e.value.message
     with pytest.raises(DeadlineExceeded) as e:
         client.predict(agents, targets=targets, samples=100, deadline_s=0.001)
     assert isinstance(e.value, TimeoutError)
+
+
+def client_address(client):
+    return client._address
+
+
+def test_limits_are_reported_and_checked_before_sending(client, scene_paths):
+    info = client.model_info()
+    for name in ("max_samples", "max_agents", "max_request_rows", "max_stream_rows", "max_queue_work",
+                 "max_message_bytes"):
+        assert info[name] > 0, name
+    assert info["max_stream_rows"] == 320 and info["max_request_rows"] == 2000
+    many, _, _ = load_scene(scene_paths[1])
+    full = [k for k, v in many.items() if len(v) >= 15]
+    # Refused by the client with the server's kind of error, before any call.
+    with pytest.raises(Overloaded) as e:
+        list(client.predict_stream(many, targets=full, samples=100, sampler="ddim", ddim_steps=4))
+    assert "max_stream_rows is 320 (checked by the client)" in e.value.message
+    with pytest.raises(InvalidArgument) as e:
+        client.predict(many, targets=full[:1], samples=info["max_samples"] + 1)
+    assert "samples_per_target" in e.value.message and "(checked by the client)" in e.value.message
+    with pytest.raises(InvalidArgument) as e:
+        client.predict({f"a{i}": np.zeros((15, 2)) + i for i in range(info["max_agents"] + 1)}, targets=["a0"])
+    assert "agents:" in e.value.message
 
 
 def test_unreachable_server_raises_unavailable():

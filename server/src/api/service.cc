@@ -264,6 +264,11 @@ v1::ModelInfo EquiDiffService::ModelInfoMessage() const {
   response->set_evaluation_summary(get("evaluation_summary"));
   response->set_max_samples(info_.limits.max_samples);
   response->set_max_agents(info_.limits.max_agents);
+  response->set_max_request_rows(info_.call_limits.max_request_rows);
+  response->set_max_stream_rows(info_.call_limits.max_stream_rows);
+  response->set_max_queue_work(info_.call_limits.max_queue_work);
+  response->set_max_queue_size(info_.call_limits.max_queue_size);
+  response->set_max_message_bytes(info_.call_limits.max_message_bytes);
   response->set_precision(info_.engine.precision);
   response->set_kernel_isa(info_.engine.kernel_isa);
   response->set_compute_threads(info_.engine.compute_threads);

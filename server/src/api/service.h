@@ -15,10 +15,18 @@
 
 namespace equidiff::server {
 
+// The limits GetModelInfo reports besides the parser's (Limits): those of the scheduler and
+// the transports.
+struct CallLimits {
+  int max_request_rows = 0, max_stream_rows = 0, max_queue_size = 0, max_message_bytes = 0;
+  int64_t max_queue_work = 0;
+};
+
 struct ServiceInfo {
   std::string model_version;
   std::string weights_sha256;
   Limits limits;
+  CallLimits call_limits;
   EngineFacts engine;
 };
 

@@ -23,7 +23,8 @@ HttpHandler Bind(HttpJsonService* service, HttpReply (HttpJsonService::*method)(
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions options, HttpJsonService* service) {
+absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions options, HttpJsonService* service,
+                                                           const Metrics* metrics) {
   const size_t limit = options.max_body_bytes;
   options.error_reply = [limit](int status) {
     absl::Status s;
@@ -31,7 +32,7 @@ absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions o
       s = absl::ResourceExhaustedError(
           absl::StrCat("request body is larger than the server's limit of ", limit, " bytes (--max_message_bytes)"));
     else if (status == 404)
-      s = absl::NotFoundError("no such route (POST /v1/predict, POST /v1/predict:stream, GET /v1/model, GET /healthz)");
+      s = absl::NotFoundError("no such route (POST /v1/predict, POST /v1/predict:stream, GET /v1/model, GET /healthz, GET /metrics)");
     else if (status == 408)
       s = absl::DeadlineExceededError("the request did not arrive within the server's read timeout");
     else if (status < 500)
@@ -48,6 +49,14 @@ absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions o
       {"GET", "/v1/model", Bind(service, &HttpJsonService::ModelInfo)},
       {"GET", "/healthz", [service](const HttpRequest& r) { return ToResponse(service->Health(ToCall(r))); }},
   };
+  if (metrics)
+    routes.push_back({"GET", "/metrics", [metrics](const HttpRequest&) {
+                        HttpResponse r;
+                        r.status = 200;
+                        r.content_type = "text/plain; version=0.0.4";
+                        r.body = metrics->Render();
+                        return r;
+                      }});
   return HttpListener::Start(std::move(options), std::move(routes));
 }
 

@@ -3,6 +3,8 @@
 // (413 for a body over --max_message_bytes, 404, a request it cannot parse).
 #pragma once
 
+#include "ops/metrics.h"
+
 #include <memory>
 
 #include "absl/status/statusor.h"
@@ -13,6 +15,9 @@ namespace equidiff::server {
 
 // Routes: POST /v1/predict, POST /v1/predict:stream, GET /v1/model, GET /healthz, and the
 // static files of options.web_dir. `service` must outlive the listener.
-absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions options, HttpJsonService* service);
+// `metrics` (may be null) is also served at GET /metrics, so the web page on this origin can chart
+// it (the metrics port is another origin, which a browser will not read from).
+absl::StatusOr<std::unique_ptr<HttpListener>> StartHttpApi(HttpListenerOptions options, HttpJsonService* service,
+                                                           const Metrics* metrics = nullptr);
 
 }  // namespace equidiff::server

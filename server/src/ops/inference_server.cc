@@ -44,6 +44,8 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   info.weights_sha256 = *sha;
   info.model_version = absl::StrCat(VariantName(s->engine_->config().variant), "-", sha->substr(0, 12));
   info.limits = options.limits;
+  info.call_limits = {options.scheduler.max_request_rows, options.scheduler.max_batch_rows,
+                      options.scheduler.max_queue_size, options.max_message_bytes, options.scheduler.max_queue_work};
   info.engine = {PrecisionName(s->engine_->precision()), KernelIsaName(SelectedKernelIsa()),
                  options.scheduler.compute_threads, options.scheduler.step_threads};
   s->metrics_.SetEngineFacts(info.engine);
@@ -148,7 +150,7 @@ absl::Status InferenceServer::StartHttpApiAndLog(const ServerOptions& options) {
   h.timeout_seconds = options.http_timeout_seconds;
   h.threads = options.http_threads;
   h.web_dir = options.web_dir;
-  auto api = StartHttpApi(std::move(h), http_json_.get());
+  auto api = StartHttpApi(std::move(h), http_json_.get(), &metrics_);
   if (!api.ok()) return api.status();
   http_api_ = std::move(*api);
   http_port_ = http_api_->port();
