@@ -130,13 +130,23 @@ target_compile_definitions(server_hardening_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
 add_test(NAME server_hardening_test COMMAND server_hardening_test)
 
+# A test `name`.cc that runs the equidiff_server binary as a child process
+# (support/server_process.h). server_process.cc is compiled into each such test because the
+# binary's path, EQUIDIFF_SERVER_BIN, is the test's own compile definition; the server is built
+# before the test.
+function(equidiff_server_process_test name)
+  add_executable(${name} ${name}.cc support/server_process.cc)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>")
+  add_dependencies(${name} equidiff_server)
+  add_test(NAME ${name} COMMAND ${name})
+endfunction()
+
 # equidiff_server as a child process (exit codes, descriptor exhaustion under a low RLIMIT_NOFILE).
-add_executable(server_process_test server_process_test.cc)
+equidiff_server_process_test(server_process_test)
 target_link_libraries(server_process_test PRIVATE equidiff_proto gRPC::grpc++ GTest::gmock GTest::gtest_main)
-target_compile_definitions(server_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+target_compile_definitions(server_process_test PRIVATE
   EQUIDIFF_FIXTURE_WEIGHTS="${EQUIDIFF_FIXTURE_DIR}/parity_weights.safetensors")
-add_dependencies(server_process_test equidiff_server)
-add_test(NAME server_process_test COMMAND server_process_test)
 
 # TLS and mutual TLS with certificates openssl makes at test time.
 find_program(OPENSSL_BIN openssl)
@@ -170,25 +180,21 @@ add_test(NAME admission_test COMMAND admission_test)
 add_test(NAME server_layout_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server_layout_test.py)
 
 # The same through the real server process on the shipped weights: after idle, after kill -STOP.
-add_executable(admission_process_test admission_process_test.cc support/server_process.cc)
+equidiff_server_process_test(admission_process_test)
 target_link_libraries(admission_process_test PRIVATE equidiff_client_lib equidiff_test_support equidiff_proto gRPC::grpc++
                       GTest::gtest_main)
-target_compile_definitions(admission_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+target_compile_definitions(admission_process_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
   EQUIDIFF_SCENE="${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json")
-add_dependencies(admission_process_test equidiff_server)
-add_test(NAME admission_process_test COMMAND admission_process_test)
 
 # The same samples in any frame (rotated 37 degrees, shifted by state-plane-sized offsets), in
 # fp32, bf16 and int8, through the real server on real US-101 targets.
-add_executable(frame_invariance_test frame_invariance_test.cc support/server_process.cc)
+equidiff_server_process_test(frame_invariance_test)
 target_link_libraries(frame_invariance_test PRIVATE equidiff_client_lib equidiff_test_support equidiff_data equidiff_proto gRPC::grpc++
                       GTest::gtest_main)
-target_compile_definitions(frame_invariance_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+target_compile_definitions(frame_invariance_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
   EQUIDIFF_NGSIM_SUBSET="${EQUIDIFF_NGSIM_SUBSET}")
-add_dependencies(frame_invariance_test equidiff_server)
-add_test(NAME frame_invariance_test COMMAND frame_invariance_test)
 
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE equidiff_client_lib equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
@@ -338,13 +344,11 @@ endif()
 add_executable(lifecycle_test lifecycle_test.cc)
 target_link_libraries(lifecycle_test PRIVATE equidiff_server_lib GTest::gtest_main)
 add_test(NAME lifecycle_test COMMAND lifecycle_test)
-add_executable(lifecycle_process_test lifecycle_process_test.cc)
+equidiff_server_process_test(lifecycle_process_test)
 target_link_libraries(lifecycle_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)
-target_compile_definitions(lifecycle_process_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+target_compile_definitions(lifecycle_process_test PRIVATE
   EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
   EQUIDIFF_SCENE="${CMAKE_SOURCE_DIR}/examples/scenes/us101-test-0.json")
-add_dependencies(lifecycle_process_test equidiff_server)
-add_test(NAME lifecycle_process_test COMMAND lifecycle_process_test)
 set_tests_properties(lifecycle_process_test PROPERTIES TIMEOUT 600)
 add_test(NAME equidiff_server_lifecycle_help
   COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:equidiff_server> -DFLAGS=lame_duck_seconds,drain_seconds

@@ -6,7 +6,6 @@
 // Every step waits for something observable (health status, the server's log line for a state,
 // an exit status, per-replica counters), never for a fixed time.
 #include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -30,6 +29,7 @@
 #include "gtest/gtest.h"
 #include "load_test.h"
 #include "scene_json.h"
+#include "support/server_process.h"
 
 namespace {
 
@@ -37,80 +37,21 @@ using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 using grpc::health::v1::HealthCheckResponse;
 
-// One equidiff_server process, its stdout and stderr in a temporary file.
-class Replica {
+// One equidiff_server process (tests/support/server_process.h) on loopback `port` (0: the
+// kernel picks; a restarted replica takes its predecessor's port back).
+class Replica : public equidiff::testing::ServerProcess {
  public:
-  Replica(int port, std::vector<std::string> flags) {
-    std::string name = ::testing::TempDir() + "equidiff-lifecycle-XXXXXX";
-    out_fd_ = mkstemp(name.data());
-    unlink(name.c_str());
-    std::vector<std::string> args = {EQUIDIFF_SERVER_BIN, "--weights=" EQUIDIFF_SHIPPED_WEIGHTS,
+  Replica(int port, const std::vector<std::string>& flags) : ServerProcess(Args(port, flags)) {}
+
+ private:
+  static std::vector<std::string> Args(int port, const std::vector<std::string>& flags) {
+    std::vector<std::string> args = {"--weights=" EQUIDIFF_SHIPPED_WEIGHTS,
                                      "--address=127.0.0.1:" + std::to_string(port), "--metrics_address=",
                                      // Three replicas and the load share this machine's cores.
                                      "--compute_threads=1", "--step_threads=1"};
     args.insert(args.end(), flags.begin(), flags.end());
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out_fd_, 1);
-      dup2(out_fd_, 2);
-      std::vector<char*> argv;
-      for (auto& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
+    return args;
   }
-  ~Replica() {
-    if (pid_ > 0 && !exited_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    close(out_fd_);
-  }
-  std::string Output() const {
-    std::string text;
-    char buf[4096];
-    for (off_t off = 0;;) {
-      const ssize_t n = pread(out_fd_, buf, sizeof(buf), off);
-      if (n <= 0) break;
-      text.append(buf, n);
-      off += n;
-    }
-    return text;
-  }
-  bool Logged(const std::string& text) const { return Output().find(text) != std::string::npos; }
-  // The port of its "listening on port N" line; 0 if it exits or 60 s pass first.
-  int Port() {
-    for (const auto end = Clock::now() + 60s; Clock::now() < end;) {
-      const std::string out = Output();
-      const size_t at = out.find("listening on port ");
-      if (at != std::string::npos && out.find('\n', at) != std::string::npos) return std::stoi(out.substr(at + 18));
-      if (WaitExit(20ms) >= 0) return 0;
-    }
-    return 0;
-  }
-  void Signal(int sig) const { kill(pid_, sig); }
-  // The exit status if it exits within `limit`; -1 if still running. A signal is 128 + signo.
-  int WaitExit(std::chrono::milliseconds limit) {
-    if (exited_) return status_;
-    const auto end = Clock::now() + limit;
-    do {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        exited_ = true;
-        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        return status_;
-      }
-      std::this_thread::sleep_for(10ms);
-    } while (Clock::now() < end);
-    return -1;
-  }
-
- private:
-  pid_t pid_ = -1;
-  int out_fd_ = -1;
-  bool exited_ = false;
-  int status_ = -1;
 };
 
 // The health service's answer for the whole server; UNKNOWN when the call itself fails.
@@ -144,6 +85,25 @@ std::unique_ptr<equidiff::v1::EquiDiff::Stub> StubFor(const std::string& target,
                                                         const grpc::ChannelArguments& args = {}) {
   return equidiff::v1::EquiDiff::NewStub(grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
 }
+
+// A long call on `port` that is known to be running: DDPM-200 on 300 rows (over a second on one
+// compute thread), streamed with a snapshot every `snapshot_every` steps, its first snapshot read.
+struct RunningStream {
+  RunningStream(int port, int snapshot_every) : stub(StubFor("127.0.0.1:" + std::to_string(port))) {
+    auto request = SceneRequest();
+    request.set_sampler(equidiff::v1::SAMPLER_DDPM);
+    request.set_samples_per_target(300);
+    request.set_snapshot_every(snapshot_every);
+    ctx.set_deadline(std::chrono::system_clock::now() + 120s);
+    reader = stub->PredictStream(&ctx, request);
+    running = reader->Read(&msg);
+  }
+  std::unique_ptr<equidiff::v1::EquiDiff::Stub> stub;
+  grpc::ClientContext ctx;
+  std::unique_ptr<grpc::ClientReader<equidiff::v1::PredictStreamResponse>> reader;
+  equidiff::v1::PredictStreamResponse msg;
+  bool running = false;  // its first snapshot came
+};
 
 const char kToLameDuck[] = "lifecycle: SERVING -> LAME_DUCK";
 const char kToDraining[] = "lifecycle: LAME_DUCK -> DRAINING";
@@ -181,23 +141,15 @@ TEST(LifecycleProcessTest, CallRunningWhenTheDrainStartsFinishes) {
   Replica r(0, {"--lame_duck_seconds=0.2", "--drain_seconds=60", "--max_samples=300"});
   const int port = r.Port();
   ASSERT_GT(port, 0) << r.Output();
-  auto request = SceneRequest();
-  request.set_sampler(equidiff::v1::SAMPLER_DDPM);  // 200 iterations of 300 rows: over a second on one thread
-  request.set_samples_per_target(300);
-  request.set_snapshot_every(5);
-  auto stub = StubFor("127.0.0.1:" + std::to_string(port));
-  grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + 120s);
-  auto stream = stub->PredictStream(&ctx, request);
-  equidiff::v1::PredictStreamResponse msg;
-  ASSERT_TRUE(stream->Read(&msg)) << stream->Finish().error_message();  // it is running
+  RunningStream call(port, /*snapshot_every=*/5);
+  ASSERT_TRUE(call.running) << call.reader->Finish().error_message();
   r.Signal(SIGTERM);
   bool read_while_draining = false, final_reply = false;
-  while (stream->Read(&msg)) {
+  while (call.reader->Read(&call.msg)) {
     if (r.Logged(kToDraining)) read_while_draining = true;
-    if (msg.has_result()) final_reply = true;
+    if (call.msg.has_result()) final_reply = true;
   }
-  const grpc::Status s = stream->Finish();
+  const grpc::Status s = call.reader->Finish();
   EXPECT_TRUE(s.ok()) << s.error_code() << ": " << s.error_message();
   EXPECT_TRUE(final_reply);
   EXPECT_TRUE(read_while_draining) << "the stream ended before the drain began; make it longer: " << r.Output();
@@ -210,20 +162,12 @@ TEST(LifecycleProcessTest, DrainDeadlineCancelsWhatIsLeftAndStillExitsZero) {
   Replica r(0, {"--lame_duck_seconds=0.1", "--drain_seconds=0.05", "--max_samples=300"});
   const int port = r.Port();
   ASSERT_GT(port, 0) << r.Output();
-  auto request = SceneRequest();
-  request.set_sampler(equidiff::v1::SAMPLER_DDPM);
-  request.set_samples_per_target(300);
-  request.set_snapshot_every(1);
-  auto stub = StubFor("127.0.0.1:" + std::to_string(port));
-  grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + 120s);
-  auto stream = stub->PredictStream(&ctx, request);
-  equidiff::v1::PredictStreamResponse msg;
-  ASSERT_TRUE(stream->Read(&msg)) << stream->Finish().error_message();
+  RunningStream call(port, /*snapshot_every=*/1);
+  ASSERT_TRUE(call.running) << call.reader->Finish().error_message();
   r.Signal(SIGTERM);
   bool final_reply = false;
-  while (stream->Read(&msg)) final_reply = final_reply || msg.has_result();
-  const grpc::Status s = stream->Finish();
+  while (call.reader->Read(&call.msg)) final_reply = final_reply || call.msg.has_result();
+  const grpc::Status s = call.reader->Finish();
   EXPECT_FALSE(s.ok() || final_reply) << "a 300-sample DDPM-200 stream finished within 0.15 s";
   EXPECT_TRUE(s.error_code() == grpc::StatusCode::CANCELLED || s.error_code() == grpc::StatusCode::UNAVAILABLE)
       << s.error_code() << ": " << s.error_message();

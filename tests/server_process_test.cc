@@ -19,6 +19,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "support/server_process.h"
 #include "support/thread_slices.h"
 
 namespace {
@@ -26,80 +27,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 
-// The server binary, run with `args` (and RLIMIT_NOFILE = `max_files` if > 0), its output
-// (stdout and stderr together) in a file read back with Output().
-class ServerProcess {
- public:
-  explicit ServerProcess(std::vector<std::string> args, int max_files = 0) {
-    std::string name = ::testing::TempDir() + "equidiff-server-XXXXXX";
-    out_fd_ = mkstemp(name.data());
-    unlink(name.c_str());
-    pid_ = fork();
-    if (pid_ == 0) {
-      if (max_files > 0) {
-        rlimit r{static_cast<rlim_t>(max_files), static_cast<rlim_t>(max_files)};
-        setrlimit(RLIMIT_NOFILE, &r);
-      }
-      dup2(out_fd_, 1);
-      dup2(out_fd_, 2);
-      std::vector<char*> argv{const_cast<char*>(EQUIDIFF_SERVER_BIN)};
-      for (auto& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-  }
-  ~ServerProcess() {
-    if (pid_ > 0 && !exited_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    close(out_fd_);
-  }
-  std::string Output() const {
-    std::string text;
-    char buf[4096];
-    for (off_t off = 0;;) {
-      const ssize_t n = pread(out_fd_, buf, sizeof(buf), off);
-      if (n <= 0) break;
-      text.append(buf, n);
-      off += n;
-    }
-    return text;
-  }
-  // The exit status if it exits within `limit`; -1 if still running. A signal is 128 + signo.
-  int WaitExit(std::chrono::milliseconds limit) {
-    const auto end = std::chrono::steady_clock::now() + limit;
-    while (std::chrono::steady_clock::now() < end) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        exited_ = true;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return -1;
-  }
-  // The gRPC port from the "listening on port N" line, or 0 if it does not appear in time.
-  int WaitForPort(std::chrono::milliseconds limit) {
-    const auto end = std::chrono::steady_clock::now() + limit;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string out = Output();
-      const size_t at = out.find("listening on port ");
-      if (at != std::string::npos && out.find('\n', at) != std::string::npos)
-        return std::stoi(out.substr(at + 18));
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return 0;
-  }
-
- pid_t pid() const { return pid_; }
-
- private:
-  pid_t pid_ = -1;
-  int out_fd_ = -1;
-  bool exited_ = false;
-};
+using equidiff::testing::ServerProcess;
 
 const std::string kWeights = "--weights=" EQUIDIFF_FIXTURE_WEIGHTS;
 
@@ -154,7 +82,7 @@ TEST(ServerProcessTest, GrpcThreadsGetTheShortSliceAndComputeThreadsTheDefault) 
   if (equidiff::testing::ThreadSlicesNanos(getpid()).empty())
     GTEST_SKIP() << "this kernel reports no per-thread slices (EEVDF custom slices: Linux 6.12+)";
   ServerProcess p(common);
-  ASSERT_GT(p.WaitForPort(std::chrono::seconds(30)), 0) << p.Output();
+  ASSERT_GT(p.Port(std::chrono::seconds(30)), 0) << p.Output();
   if (p.Output().find("gRPC threads keep the kernel's time slice") != std::string::npos)
     GTEST_SKIP() << "the kernel or a seccomp profile refuses sched_setattr here: " << p.Output();
   EXPECT_THAT(p.Output(), HasSubstr("gRPC threads' time slice: 100 us (kernel reports 100 us)"));
@@ -166,7 +94,7 @@ TEST(ServerProcessTest, GrpcThreadsGetTheShortSliceAndComputeThreadsTheDefault) 
   auto off = common;
   off.push_back("--rpc_slice_us=0");
   ServerProcess q(off);
-  ASSERT_GT(q.WaitForPort(std::chrono::seconds(30)), 0) << q.Output();
+  ASSERT_GT(q.Port(std::chrono::seconds(30)), 0) << q.Output();
   EXPECT_EQ(equidiff::testing::CountThreadsOnSlice(equidiff::testing::ThreadSlicesNanos(q.pid()), 100'000), 0);
 }
 
@@ -182,8 +110,8 @@ bool HealthServing(int port) {
 // gRPC 1.51's own listener gives up for good after one accept4() EMFILE; the server's
 // acceptor must shed the excess connections and go on accepting once they are gone.
 TEST(ServerProcessTest, RunningOutOfDescriptorsDoesNotStopAccepting) {
-  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address="}, /*max_files=*/128);
-  const int port = p.WaitForPort(std::chrono::seconds(30));
+  ServerProcess p({kWeights, "--address=127.0.0.1:0", "--metrics_address="}, {.max_files = 128});
+  const int port = p.Port(std::chrono::seconds(30));
   ASSERT_GT(port, 0) << p.Output();
   ASSERT_TRUE(HealthServing(port));
   std::vector<int> flood;
