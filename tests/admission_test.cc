@@ -12,6 +12,7 @@
 #include "gtest/gtest.h"
 #include "scheduling/admission_policy.h"
 #include "scheduling/scheduler.h"
+#include "support/scheduler_work.h"
 #include "support/test_scenes.h"
 
 namespace equidiff::server {
@@ -194,28 +195,8 @@ TEST(AdmissionPolicyTest, AnIdleServerIsJudgedOnItsUnloadedTimeWhateverCameBefor
 
 // --- The Scheduler, its steps taking simulated time ----------------------------------------
 
-// A one-target request of `samples` rows on a random scene.
-std::shared_ptr<Work> WorkFor(std::mt19937& gen, int samples, SamplerSpec sampler) {
-  const Scene s = testing::RandomScene(gen, 2);
-  auto w = std::make_shared<Work>();
-  w->request.agents.push_back(s.target);
-  PreparedTarget t{"t", {0, {}}, {}};
-  for (size_t j = 0; j < s.neighbours.size(); ++j) {
-    w->request.agents.push_back(s.neighbours[j]);
-    t.ref.neighbours.push_back(static_cast<int>(j) + 1);
-  }
-  w->request.targets.push_back(t);
-  w->request.samples = samples;
-  w->request.seed = 7;
-  w->request.sampler = sampler;
-  return w;
-}
-
-std::future<absl::Status> Watch(Work& w) {
-  auto done = std::make_shared<std::promise<absl::Status>>();
-  w.on_done = [done](const absl::Status& s, Work&) { done->set_value(s); };
-  return done->get_future();
-}
+using testing::Watch;
+using testing::WorkFor;
 
 class SimulatedStepsTest : public ::testing::Test {
  protected:

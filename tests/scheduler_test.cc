@@ -15,6 +15,7 @@
 #include "scheduling/batch_runner.h"
 #include "scheduling/scheduler.h"
 #include "ops/thread_priority.h"
+#include "support/scheduler_work.h"
 #include "support/test_scenes.h"
 #include "support/thread_slices.h"
 
@@ -24,28 +25,8 @@ namespace {
 using ::testing::HasSubstr;
 using namespace std::chrono_literals;
 
-// A scene as a prepared one-target request: agent 0 the target, the rest its neighbours.
-std::shared_ptr<Work> WorkFor(const Scene& s, int samples, SamplerSpec sampler) {
-  auto w = std::make_shared<Work>();
-  w->request.agents.push_back(s.target);
-  PreparedTarget t{"t", {0, {}}, {}};
-  for (size_t j = 0; j < s.neighbours.size(); ++j) {
-    w->request.agents.push_back(s.neighbours[j]);
-    t.ref.neighbours.push_back(static_cast<int>(j) + 1);
-  }
-  w->request.targets.push_back(t);
-  w->request.samples = samples;
-  w->request.seed = 7;
-  w->request.sampler = sampler;
-  return w;
-}
-
-// Resolves with the request's final status.
-std::future<absl::Status> Watch(Work& w) {
-  auto done = std::make_shared<std::promise<absl::Status>>();
-  w.on_done = [done](const absl::Status& s, Work&) { done->set_value(s); };
-  return done->get_future();
-}
+using testing::Watch;
+using testing::WorkFor;
 
 class SchedulerTest : public ::testing::Test {
  protected:
