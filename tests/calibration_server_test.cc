@@ -11,6 +11,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "ops/inference_server.h"
+#include "support/scene_request.h"
 
 namespace equidiff::server {
 namespace {
@@ -34,25 +35,9 @@ std::string CalibratedWeights() {
   return path;
 }
 
+// DDIM-5, the calibrated samples or (`raw`) the model's.
 v1::PredictRequest RequestFor(const Scene& s, int samples, uint64_t seed, bool raw) {
-  v1::PredictRequest r;
-  auto add = [&](const std::string& id, const std::vector<Point>& pts) {
-    auto* a = r.add_agents();
-    a->set_id(id);
-    for (Point p : pts) {
-      auto* q = a->add_history();
-      q->set_x(p.x);
-      q->set_y(p.y);
-    }
-  };
-  add("t", s.target);
-  for (size_t j = 0; j < s.neighbours.size(); ++j) add("n" + std::to_string(j), s.neighbours[j]);
-  r.add_target_ids("t");
-  r.set_samples_per_target(samples);
-  r.set_seed(seed);
-  r.set_sampler(v1::SAMPLER_DDIM);
-  r.set_ddim_steps(5);
-  r.set_return_samples(true);
+  v1::PredictRequest r = testing::RequestFor(s, samples, seed, {SamplerKind::kDdim, 5});
   r.set_raw_samples(raw);
   return r;
 }

@@ -27,6 +27,7 @@
 #include "httplib.h"
 #include "nlohmann/json.hpp"
 #include "ops/inference_server.h"
+#include "support/certificates_test.h"
 
 namespace equidiff::server {
 namespace {
@@ -494,20 +495,8 @@ TEST(RequestLogServerTest, OneLinePerCallAndTraceparentEchoedOnBothTransports) {
   std::remove(log.c_str());
 }
 
-class HttpTlsTest : public ::testing::Test {
+class HttpTlsTest : public testing::CertificatesTest {
  protected:
-  static void SetUpTestSuite() {
-    std::string dir = ::testing::TempDir() + "equidiff-http-tls-XXXXXX";
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    certs_ = new std::string(dir);
-    const std::string cmd = "sh " EQUIDIFF_MAKE_CERTS " " + *certs_;
-    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-  }
-  static void TearDownTestSuite() {
-    std::system(("rm -rf " + *certs_).c_str());
-    delete certs_;
-  }
-  static std::string File(const std::string& name) { return *certs_ + "/" + name; }
   std::unique_ptr<InferenceServer> Start(bool mutual) {
     ServerOptions o;
     o.tls = {File("server.pem"), File("server.key"), mutual ? File("ca.pem") : ""};
@@ -519,9 +508,7 @@ class HttpTlsTest : public ::testing::Test {
     c.set_read_timeout(30, 0);
     return c.Post("/v1/predict", Json(Request(1, 4, v1::SAMPLER_DDIM)), "application/json");
   }
-  static std::string* certs_;
 };
-std::string* HttpTlsTest::certs_ = nullptr;
 
 TEST_F(HttpTlsTest, TlsServesATrustingClientAndRefusesPlaintext) {
   auto server = Start(false);

@@ -17,6 +17,7 @@
 #include "gtest/gtest.h"
 #include "httplib.h"
 #include "ops/inference_server.h"
+#include "support/certificates_test.h"
 #include "tls_credentials.h"
 
 namespace equidiff::server {
@@ -24,21 +25,8 @@ namespace {
 
 using ::testing::HasSubstr;
 
-class TlsTest : public ::testing::Test {
+class TlsTest : public testing::CertificatesTest {
  protected:
-  static void SetUpTestSuite() {
-    std::string dir = ::testing::TempDir() + "equidiff-tls-XXXXXX";
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    certs_ = new std::string(dir);
-    const std::string cmd = "sh " EQUIDIFF_MAKE_CERTS " " + *certs_;
-    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-  }
-  static void TearDownTestSuite() {
-    std::system(("rm -rf " + *certs_).c_str());
-    delete certs_;
-  }
-  static std::string File(const std::string& name) { return *certs_ + "/" + name; }
-
   std::unique_ptr<InferenceServer> Start(bool mutual) {
     ServerOptions o;
     o.address = "127.0.0.1:0";
@@ -61,11 +49,7 @@ class TlsTest : public ::testing::Test {
     if (st.ok()) EXPECT_EQ(info.weights_sha256().size(), 64u);
     return st;
   }
-
-  static std::string* certs_;
 };
-
-std::string* TlsTest::certs_ = nullptr;
 
 TEST_F(TlsTest, TlsServesClientsThatTrustTheCaAndRefusesPlaintext) {
   auto server = Start(/*mutual=*/false);
