@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <optional>
 #include <random>
@@ -154,17 +155,20 @@ nlohmann::json SceneErrorsJson(const SceneErrors& e, size_t dataset_index) {
           {"in_p90", ToJson(e.in_p90)}};
 }
 
-std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& s, std::array<double, 5> SceneErrors::*field,
+namespace {
+
+// A statistic of some of the scenes (indices into them) at horizon h.
+using HorizonStatistic = std::function<double(const std::vector<int>& idx, int h)>;
+
+// `statistic` on every scene, with a 95% interval from `resamples` cluster-bootstrap draws:
+// whole vehicles are drawn with replacement (a vehicle's scenes overlap in time, so they are not
+// independent), each draw as many vehicles as there are. Same seed, same draws.
+std::array<Interval, 5> ClusterBootstrap(const std::vector<SceneErrors>& s, const HorizonStatistic& statistic,
                                          int resamples, uint64_t seed) {
   std::map<int32_t, std::vector<int>> by_vehicle;
   for (size_t i = 0; i < s.size(); ++i) by_vehicle[s[i].vehicle].push_back(static_cast<int>(i));
   std::vector<const std::vector<int>*> groups;
   for (const auto& [v, idx] : by_vehicle) groups.push_back(&idx);
-  auto mean = [&](const std::vector<int>& idx, int h) {
-    double total = 0;
-    for (int i : idx) total += (s[i].*field)[h];
-    return idx.empty() ? 0.0 : total / idx.size();
-  };
   std::vector<int> all(s.size());
   for (size_t i = 0; i < s.size(); ++i) all[i] = static_cast<int>(i);
   std::array<std::vector<double>, 5> draws;
@@ -176,11 +180,11 @@ std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& s, std:
       const auto& members = *groups[pick(rng)];
       idx.insert(idx.end(), members.begin(), members.end());
     }
-    for (int h = 0; h < 5; ++h) draws[h].push_back(mean(idx, h));
+    for (int h = 0; h < 5; ++h) draws[h].push_back(statistic(idx, h));
   }
   std::array<Interval, 5> out{};
   for (int h = 0; h < 5; ++h) {
-    out[h].value = mean(all, h);
+    out[h].value = statistic(all, h);
     auto& d = draws[h];
     std::sort(d.begin(), d.end());
     out[h].lo = d.empty() ? out[h].value : d[static_cast<size_t>(0.025 * (d.size() - 1))];
@@ -189,37 +193,24 @@ std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& s, std:
   return out;
 }
 
+}  // namespace
+
+std::array<Interval, 5> MeanWithInterval(const std::vector<SceneErrors>& s, std::array<double, 5> SceneErrors::*field,
+                                         int resamples, uint64_t seed) {
+  auto mean = [&](const std::vector<int>& idx, int h) {
+    double total = 0;
+    for (int i : idx) total += (s[i].*field)[h];
+    return idx.empty() ? 0.0 : total / idx.size();
+  };
+  return ClusterBootstrap(s, mean, resamples, seed);
+}
+
 std::array<Interval, 5> RatioToCv(const std::vector<SceneErrors>& s, int resamples, uint64_t seed) {
-  std::map<int32_t, std::vector<int>> by_vehicle;
-  for (size_t i = 0; i < s.size(); ++i) by_vehicle[s[i].vehicle].push_back(static_cast<int>(i));
-  std::vector<const std::vector<int>*> groups;
-  for (const auto& [v, idx] : by_vehicle) groups.push_back(&idx);
-  std::vector<int> all(s.size());
-  for (size_t i = 0; i < s.size(); ++i) all[i] = static_cast<int>(i);
-  std::array<Interval, 5> out{};
-  std::array<std::vector<double>, 5> draws;
-  std::mt19937_64 rng(seed);
-  std::uniform_int_distribution<size_t> pick(0, groups.empty() ? 0 : groups.size() - 1);
-  for (int r = 0; r < resamples && !groups.empty(); ++r) {
-    std::vector<int> idx;
-    for (size_t g = 0; g < groups.size(); ++g) {
-      const auto& members = *groups[pick(rng)];
-      idx.insert(idx.end(), members.begin(), members.end());
-    }
-    for (int h = 0; h < 5; ++h) {
-      const double cv = Sum(s, idx, &SceneErrors::cv, h);
-      draws[h].push_back(cv > 0 ? std::sqrt(Sum(s, idx, &SceneErrors::model, h) / cv) : 0.0);
-    }
-  }
-  for (int h = 0; h < 5; ++h) {
-    const double cv = Sum(s, all, &SceneErrors::cv, h);
-    out[h].value = cv > 0 ? std::sqrt(Sum(s, all, &SceneErrors::model, h) / cv) : 0.0;
-    auto& d = draws[h];
-    std::sort(d.begin(), d.end());
-    out[h].lo = d.empty() ? out[h].value : d[static_cast<size_t>(0.025 * (d.size() - 1))];
-    out[h].hi = d.empty() ? out[h].value : d[static_cast<size_t>(std::ceil(0.975 * (d.size() - 1)))];
-  }
-  return out;
+  auto ratio = [&](const std::vector<int>& idx, int h) {
+    const double cv = Sum(s, idx, &SceneErrors::cv, h);
+    return cv > 0 ? std::sqrt(Sum(s, idx, &SceneErrors::model, h) / cv) : 0.0;
+  };
+  return ClusterBootstrap(s, ratio, resamples, seed);
 }
 
 nlohmann::json ProtocolJson(const std::vector<SceneErrors>& s, int samples_per_scene, int resamples, uint64_t seed) {

@@ -121,6 +121,16 @@ void StreamCall::Run(const std::function<bool(std::string_view)>& write) {
   Log(absl::StatusCodeToString(status.code()));
 }
 
+// A call's last step, the same for both POSTs whether it is answered or refused: the trace
+// echoed, the HTTP status put in its record, and the record finished (logged and counted).
+HttpReply Finish(const Predictor& predictor, RequestRecord record, const TraceContext& trace, HttpReply reply,
+                 const absl::Status& status) {
+  reply.headers.emplace_back("traceparent", trace.Header());
+  record.http_status = reply.status;
+  predictor.Finished(std::move(record), status);
+  return reply;
+}
+
 }  // namespace
 
 HttpJsonService::HttpJsonService(Predictor* predictor, std::function<v1::ModelInfo()> model_info,
@@ -150,10 +160,7 @@ HttpReply HttpJsonService::Predict(const HttpCall& call) {
   const TraceContext trace = TraceFromHeader(call.header("traceparent"));
   RequestRecord record = predictor_->Begin("http", "Predict", call.peer, trace);
   auto finish = [&](HttpReply reply, const absl::Status& status) {
-    reply.headers.emplace_back("traceparent", trace.Header());
-    record.http_status = reply.status;
-    predictor_->Finished(std::move(record), status);
-    return reply;
+    return Finish(*predictor_, std::move(record), trace, std::move(reply), status);
   };
   v1::PredictRequest request;
   system_clock::time_point deadline;
@@ -203,11 +210,7 @@ HttpReply HttpJsonService::PredictStream(const HttpCall& call) {
   const TraceContext trace = TraceFromHeader(call.header("traceparent"));
   RequestRecord record = predictor_->Begin("http", "PredictStream", call.peer, trace);
   auto refuse = [&](const absl::Status& status) {
-    HttpReply reply = ErrorReply(status);
-    reply.headers.emplace_back("traceparent", trace.Header());
-    record.http_status = reply.status;
-    predictor_->Finished(std::move(record), status);
-    return reply;
+    return Finish(*predictor_, std::move(record), trace, ErrorReply(status), status);
   };
   v1::PredictRequest request;
   system_clock::time_point deadline;
