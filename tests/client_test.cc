@@ -195,6 +195,11 @@ v1::PredictRequest SmallDdimRequest(int seed) {
 // (closed loop: a replacement sent after in_flight reached 0; the last notify after the unlock).
 // Many short runs with many calls in flight make that ending frequent: the old code crashed in
 // one of three runs of 150 here, so 400 catch it most of the time, not always.
+// It stays a stress test, not an ordered one: the window was between a gRPC thread's last two
+// touches of the run (the unlock, then the notify), after in_flight had reached 0, and nothing
+// RunLoad or the server shows lies inside it. Forcing it would need a hook in the callback
+// between those two touches, which the fixed code (notify under the lock) no longer has; under
+// ASan (scripts/test.sh) a touch after return is reported on any run that reaches it.
 TEST_F(ClientServerTest, ShortRunsReturnOnlyAfterTheirLastCallback) {
   LoadOptions o;
   o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));

@@ -7,7 +7,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cstdio>
+#include <fstream>
 #include <future>
+#include <sstream>
+#include <string>
 #include <thread>
 
 #include "support/test_scenes.h"  // Eigen first: httplib.h defines macros that clash with its BLAS path
@@ -271,6 +275,22 @@ TEST(ResponseBuilderTest, NonFiniteResultsAreInternalNotOk) {
   EXPECT_THAT(std::string(s.message()), HasSubstr("a statistic at step 8"));
 }
 
+// Connections waiting in the accept queue of the socket listening on 127.0.0.1:`port` (for a
+// listening socket the kernel reports that queue as rx_queue in /proc/net/tcp); -1 if not found.
+int PendingAccepts(int port) {
+  std::ifstream tcp("/proc/net/tcp");
+  std::string line;
+  char want[32];
+  std::snprintf(want, sizeof(want), "0100007F:%04X", port);
+  while (std::getline(tcp, line)) {
+    std::istringstream fields(line);
+    std::string slot, local, remote, state, queues;
+    fields >> slot >> local >> remote >> state >> queues;
+    if (local == want && state == "0A" && queues.size() == 17) return std::stoi(queues.substr(9), nullptr, 16);
+  }
+  return -1;
+}
+
 // Connections that open and then trickle (or send nothing) must not take every /metrics
 // worker: httplib's default of 8 workers and a 5 s read timeout, kept alive for 5 requests,
 // let 8 such connections block scrapes.
@@ -289,7 +309,14 @@ TEST(MetricsEndpointTest, SlowConnectionsDoNotBlockAScrape) {
     ASSERT_EQ(write(fd, partial.data(), partial.size()), static_cast<ssize_t>(partial.size()));
     slow.push_back(fd);
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // let the workers pick them up
+  // Once the endpoint has accepted all 16 they are in its workers' FIFO task queue, ahead of any
+  // connection made later, so the scrape below comes after them; a server whose workers they
+  // could all hold would make it wait for the read timeout.
+  int pending = -1;
+  for (int i = 0; i < 1000 && (pending = PendingAccepts(server->metrics_port())) != 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_EQ(pending, 0) << "the metrics endpoint did not accept the slow connections within 5 s"
+                        << " (-1: its listening socket is not in /proc/net/tcp)";
   httplib::Client http("127.0.0.1", server->metrics_port());
   http.set_connection_timeout(2, 0);
   http.set_read_timeout(2, 0);

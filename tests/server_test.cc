@@ -17,6 +17,8 @@
 #include "gtest/gtest.h"
 #include "httplib.h"
 #include "ops/inference_server.h"
+#include "scheduling/step_times.h"
+#include "support/scene_request.h"
 
 namespace equidiff::server {
 namespace {
@@ -34,37 +36,25 @@ std::unique_ptr<InferenceServer> StartServer(ServerOptions o = {}) {
 }
 
 // Polls `done` every `every` until it holds or `tries` polls have passed: a slow machine is
-// waited for, a broken server is not waited for forever. The caller asserts afterwards.
-void WaitFor(const std::function<bool()>& done, int tries, std::chrono::milliseconds every) {
+// waited for, a broken server is not waited for forever. Returns whether it holds; the caller
+// asserts on that (or on the state itself) afterwards.
+bool WaitFor(const std::function<bool()>& done, int tries, std::chrono::milliseconds every) {
   for (int i = 0; i < tries && !done(); ++i) std::this_thread::sleep_for(every);
+  return done();
+}
+
+// An unlabelled metric's value from the in-process server's Metrics; -1 if it is not there.
+double MetricValue(InferenceServer& server, const std::string& name) {
+  const std::string text = server.metrics().Render();
+  const size_t at = text.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
 }
 
 std::unique_ptr<v1::EquiDiff::Stub> Stub(int port) {
   return v1::EquiDiff::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
 }
 
-// A scene as a request: agent "t" is the target, "n0".. its neighbours.
-v1::PredictRequest RequestFor(const Scene& s, int samples, uint64_t seed, SamplerSpec sampler) {
-  v1::PredictRequest r;
-  auto add = [&](const std::string& id, const std::vector<Point>& pts) {
-    auto* a = r.add_agents();
-    a->set_id(id);
-    for (Point p : pts) {
-      auto* q = a->add_history();
-      q->set_x(p.x);
-      q->set_y(p.y);
-    }
-  };
-  add("t", s.target);
-  for (size_t j = 0; j < s.neighbours.size(); ++j) add("n" + std::to_string(j), s.neighbours[j]);
-  r.add_target_ids("t");
-  r.set_samples_per_target(samples);
-  r.set_seed(seed);
-  r.set_sampler(sampler.kind == SamplerKind::kDdim ? v1::SAMPLER_DDIM : v1::SAMPLER_DDPM);
-  r.set_ddim_steps(sampler.ddim_steps);
-  r.set_return_samples(true);
-  return r;
-}
+using testing::RequestFor;
 
 // The offline engine's answer for the same request (neighbours chosen the same way).
 JobResult Offline(const Engine& engine, const Scene& s, int samples, uint64_t seed, SamplerSpec sampler) {
@@ -263,7 +253,10 @@ TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
     auto st = stub->Predict(&ctx, slow, &resp);
     return std::make_pair(st, std::chrono::steady_clock::now() - t0);
   });
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  // The first call's one row is in diffusion (it has 300 ms of deadline, 1000 x 200 steps of work).
+  ASSERT_TRUE(WaitFor([&] { return MetricValue(*server, "equidiff_active_rows") == 1; }, 1000,
+                      std::chrono::milliseconds(1)))
+      << "the first call never reached diffusion";
   grpc::ClientContext ctx;  // queued behind the first, expires there
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
   v1::PredictResponse resp;
@@ -289,15 +282,19 @@ TEST(ServerCancelTest, ClientCancelStopsTheRequest) {
   std::mt19937 gen(4);
   grpc::ClientContext ctx;
   v1::PredictResponse resp;
-  std::thread canceller([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  bool was_running = false;
+  std::chrono::steady_clock::time_point cancelled_at;
+  std::thread canceller([&] {  // cancels once the request's one row is in diffusion
+    was_running = WaitFor([&] { return MetricValue(*server_, "equidiff_active_rows") == 1; }, 5000,
+                          std::chrono::milliseconds(1));
+    cancelled_at = std::chrono::steady_clock::now();
     ctx.TryCancel();
   });
-  const auto t0 = std::chrono::steady_clock::now();
   auto st = stub_->Predict(&ctx, RequestFor(testing::RandomScene(gen, 2), 100, 1, {}), &resp);
   canceller.join();
+  EXPECT_TRUE(was_running) << "cancelled after 5 s without seeing the request in diffusion";
   EXPECT_EQ(st.error_code(), grpc::StatusCode::CANCELLED);
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
+  EXPECT_LT(std::chrono::steady_clock::now() - cancelled_at, std::chrono::seconds(2));
   // The server noticed and recorded the cancellation.
   WaitFor([&] { return server_->metrics().Render().find("code=\"CANCELLED\"") != std::string::npos; }, 100, std::chrono::milliseconds(20));
   EXPECT_THAT(server_->metrics().Render(), HasSubstr("code=\"CANCELLED\"} 1"));
@@ -382,12 +379,24 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
   auto stopping = std::async(std::launch::async, [&] { server->Shutdown(std::chrono::seconds(20)); });
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  grpc::ClientContext hctx;
+  // Health flips to NOT_SERVING first; every answer until then must still come (it is draining).
+  grpc::Status hs;
   grpc::health::v1::HealthCheckResponse h;
-  auto hs = health->Check(&hctx, {}, &h);
+  WaitFor([&] {
+    grpc::ClientContext hctx;
+    hs = health->Check(&hctx, {}, &h);
+    return !hs.ok() || h.status() == grpc::health::v1::HealthCheckResponse::NOT_SERVING;
+  }, 2000, std::chrono::milliseconds(5));
   ASSERT_TRUE(hs.ok()) << "health must answer while draining: " << hs.error_message();
   EXPECT_EQ(h.status(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  // New calls are refused a moment after health flips: a request with no agents, refused as
+  // UNAVAILABLE before it is parsed once the server stops serving (INVALID_ARGUMENT while it
+  // serves), shows when, and starts no work.
+  ASSERT_TRUE(WaitFor([&] {
+    grpc::ClientContext pctx;
+    v1::PredictResponse presp;
+    return Stub(port)->Predict(&pctx, v1::PredictRequest(), &presp).error_code() == grpc::StatusCode::UNAVAILABLE;
+  }, 2000, std::chrono::milliseconds(5))) << "new calls were not refused within 10 s of the shutdown";
   grpc::ClientContext ctx;
   v1::PredictResponse resp;
   auto late = Stub(port)->Predict(&ctx, req, &resp);
@@ -465,7 +474,12 @@ TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
   std::mt19937 gen(5);
   // 80,000 row-steps ahead.
   auto big = PredictUntilInDiffusion(*server, RequestFor(testing::RandomScene(gen, 2), 400, 1, {}), 4);
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a few steps measured
+  // Admission estimates once a row count has StepTimes::kMinSteps steps; the step histogram
+  // counts each step on the compute thread just before admission records it, so one step more
+  // than that means admission has its estimate.
+  ASSERT_TRUE(WaitFor([&] { return MetricValue(*server, "equidiff_step_seconds_count") > StepTimes::kMinSteps; },
+                      1000, std::chrono::milliseconds(5)))
+      << "fewer than " << StepTimes::kMinSteps + 1 << " steps in 5 s";
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
   v1::PredictResponse resp;
@@ -508,12 +522,6 @@ TEST_F(ServerTest, RotatedAndTranslatedTrafficGetsTheSameSamples) {
 }
 
 // Streams (issue 12, rows 3 and 8) and the active-rows gauge (row 8).
-double MetricValue(InferenceServer& server, const std::string& name) {
-  const std::string text = server.metrics().Render();
-  const size_t at = text.find("\n" + name + " ");
-  return at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
-}
-
 // A stream of one target x 500 samples, a snapshot every iteration (~250 kB each), never read.
 v1::PredictRequest BigStream(std::mt19937& gen) {
   auto req = RequestFor(testing::RandomScene(gen, 3), 500, 1, {SamplerKind::kDdim, 100});
