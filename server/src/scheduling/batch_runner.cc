@@ -12,7 +12,7 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 
 }  // namespace
 
-BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step_threads, Metrics* metrics,
+BatchRunner::BatchRunner(const Engine* engine, int index, int max_rows, int step_threads, Metrics* metrics,
                          const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step)
     : engine_(engine),
       metrics_(metrics),
@@ -21,16 +21,35 @@ BatchRunner::BatchRunner(const Engine& engine, int index, int max_rows, int step
       admission_(admission),
       finish_(std::move(finish)),
       after_step_(std::move(after_step)),
-      batch_(engine.params(), max_rows, step_threads, engine.bf16_weights()) {}
+      max_rows_(max_rows),
+      step_threads_(step_threads) {}
+
+bool BatchRunner::PrepareBatch() {
+  const Work* next = nullptr;
+  for (const auto& w : active_)
+    if (w->rows_waiting() > 0) {
+      next = w.get();
+      break;
+    }
+  if (!next) return true;
+  const Engine* want = EngineOf(*next);
+  if (batch_ && want == batch_engine_) return true;
+  if (batch_ && batch_->active() > 0) return false;  // drain the other engine's rows first
+  batch_.reset();
+  batch_engine_pin_ = next->engine;
+  batch_engine_ = want;
+  batch_ = std::make_unique<DiffusionBatch>(want->params(), max_rows_, step_threads_, want->bf16_weights());
+  return true;
+}
 
 int BatchRunner::committed_rows() const {
   int rows = 0;
   for (const auto& w : active_) rows += w->rows_running + w->rows_waiting();
-  return std::min(rows, batch_.capacity());
+  return std::min(rows, max_rows_);
 }
 
 int BatchRunner::room() const {
-  const int share = batch_.capacity() / (static_cast<int>(active_.size()) + 1);
+  const int share = max_rows_ / (static_cast<int>(active_.size()) + 1);
   int room = free_rows();
   for (const auto& w : active_) room -= std::min(w->rows_waiting(), share);
   return room;
@@ -39,7 +58,7 @@ int BatchRunner::room() const {
 void BatchRunner::Finish(Work& work, const absl::Status& status) {
   for (int& slot : work.slots)
     if (slot >= 0) {
-      batch_.Remove(slot);
+      batch_->Remove(slot);
       slot = -1;
     }
   const auto now = clock_.Now();
@@ -61,7 +80,7 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
   // Usually done already by the scheduler's prefetch thread while the request was queued.
-  if (auto s = EnsureEncoded(engine_, clock_, *w); !s.ok()) return Finish(*w, s);
+  if (auto s = EnsureEncoded(*EngineOf(*w), clock_, *w); !s.ok()) return Finish(*w, s);
   w->samples.assign(w->request.targets.size(), std::vector<std::vector<Point>>(w->request.samples));
   w->slots.assign(w->total_rows(), -1);
   w->diffusion_start = clock_.Now();
@@ -73,21 +92,24 @@ void BatchRunner::AddRow(Work& w) {
   const int target = r / w.request.samples, sample = r % w.request.samples;
   RowSpec spec{&w.contexts[target], &w.schedule, w.request.seed + static_cast<uint64_t>(target),
                static_cast<uint64_t>(sample), &w.noise_frames[target], static_cast<uint64_t>(r)};
-  w.slots[r] = batch_.Add(spec);
+  w.slots[r] = batch_->Add(spec);
   ++w.rows_running;
 }
 
 void BatchRunner::FillRows() {
+  if (!PrepareBatch()) return ReportState();  // draining the previous engine's rows
+  // Only requests of the batch's engine get rows (the others wait for their batch).
+  auto fits = [this](const Work& w) { return EngineOf(w) == batch_engine_; };
   // Streams first, all rows at once: free rows are kept for a waiting stream until it fits.
   for (auto& w : active_) {
-    if (!w->streams() || w->next_row > 0) continue;
+    if (!w->streams() || w->next_row > 0 || !fits(*w)) continue;
     if (free_rows() < w->total_rows()) return ReportState();
     while (w->rows_waiting() > 0) AddRow(*w);
   }
-  while (!batch_.full()) {
+  while (batch_ && !batch_->full()) {
     Work* next = nullptr;
     for (auto& w : active_)
-      if (w->rows_waiting() > 0 && (!next || std::pair(w->rows_running, w->rows_done) <
+      if (w->rows_waiting() > 0 && fits(*w) && (!next || std::pair(w->rows_running, w->rows_done) <
                                                   std::pair(next->rows_running, next->rows_done)))
         next = w.get();
     if (!next) break;
@@ -98,8 +120,8 @@ void BatchRunner::FillRows() {
 
 void BatchRunner::Step() {
   const auto t0 = clock_.Now();
-  const int rows = batch_.active();
-  batch_.Step();
+  const int rows = batch_->active();
+  batch_->Step();
   if (after_step_) after_step_(rows);
   const auto t1 = clock_.Now();
   const double seconds = std::chrono::duration<double>(t1 - t0).count();
@@ -118,7 +140,7 @@ void BatchRunner::Step() {
 }
 
 void BatchRunner::Harvest() {
-  batch_.HarvestFinished([&](const RowSpec& row, std::vector<Point>&& traj) {
+  batch_->HarvestFinished([&](const RowSpec& row, std::vector<Point>&& traj) {
     const int r = static_cast<int>(row.tag);
     for (auto& w : active_)
       if (r < w->total_rows() && w->slots[r] >= 0 && &w->schedule == row.schedule) {
@@ -133,13 +155,13 @@ void BatchRunner::Harvest() {
 
 // The current state of every running row of the request, read as trajectories.
 void BatchRunner::SendSnapshot(Work& w) {
-  const int iteration = batch_.iteration(w.slots[0]);
+  const int iteration = batch_->iteration(w.slots[0]);
   if (iteration % w.request.snapshot_every != 0) return;
   Work::States states(w.request.targets.size());
   for (int r = 0; r < w.total_rows(); ++r) {
     if (w.slots[r] < 0) continue;
     std::vector<Point> traj;
-    batch_.Trajectory(w.slots[r], traj);
+    batch_->Trajectory(w.slots[r], traj);
     states[r / w.request.samples].push_back(std::move(traj));
   }
   const int next_k = iteration < w.schedule.iterations() ? w.schedule.timesteps[iteration] : -1;
@@ -180,19 +202,19 @@ void BatchRunner::AbortAll(const absl::Status& status) {
 // For admission's estimates: the rows this thread runs and how long a newcomer waits for one.
 void BatchRunner::ReportToAdmission() {
   int steps = 0;
-  if (batch_.full()) {
+  if (batch_ && batch_->full()) {
     steps = std::numeric_limits<int>::max();
     for (const auto& w : active_)
       for (int slot : w->slots)
-        if (slot >= 0) steps = std::min(steps, w->schedule.iterations() - batch_.iteration(slot));
+        if (slot >= 0) steps = std::min(steps, w->schedule.iterations() - batch_->iteration(slot));
   }
   admission_->ReportThread(index_, committed_rows(), steps);
 }
 
 void BatchRunner::ReportState() {
   ReportToAdmission();
-  metrics_->AddActiveRows(batch_.active() - reported_rows_);
-  reported_rows_ = batch_.active();
+  metrics_->AddActiveRows(rows() - reported_rows_);
+  reported_rows_ = rows();
 }
 
 }  // namespace equidiff::server

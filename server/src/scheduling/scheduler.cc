@@ -11,6 +11,11 @@
 namespace equidiff::server {
 
 Scheduler::Scheduler(const Engine& engine, SchedulerOptions options, Metrics* metrics)
+    : Scheduler(&engine, std::move(options), metrics) {}
+
+Scheduler::Scheduler(SchedulerOptions options, Metrics* metrics) : Scheduler(nullptr, std::move(options), metrics) {}
+
+Scheduler::Scheduler(const Engine* engine, SchedulerOptions options, Metrics* metrics)
     : engine_(engine),
       options_(options),
       metrics_(metrics),
@@ -58,7 +63,7 @@ void Scheduler::PrefetchLoop() {
       while (!stop_ && !(next = queue_.ClaimForPrefetch(window))) prefetch_cv_.Wait(&mu_);
       if (stop_) return;
     }
-    if (EnsureEncoded(engine_, clock_, *next).ok()) metrics_->ContextPrefetched();
+    if (EnsureEncoded(*EngineOf(*next), clock_, *next).ok()) metrics_->ContextPrefetched();
   }
 }
 
@@ -73,7 +78,9 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
         "PredictStream runs all of its ", work->total_rows(), " sample rows in one batch so that every snapshot holds "
         "every sample, and a batch has --max_batch_rows=", options_.max_batch_rows,
         " rows: ask for fewer targets or samples, or use Predict"));
-  auto schedule = engine_.MakeSchedule(r.sampler);
+  const Engine* engine = EngineOf(*work);
+  if (!engine) return absl::FailedPreconditionError("internal: a call reached the scheduler without its weights");
+  auto schedule = engine->MakeSchedule(r.sampler);
   if (!schedule.ok()) return schedule.status();
   work->schedule = std::move(*schedule);
   {

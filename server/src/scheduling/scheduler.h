@@ -56,7 +56,11 @@ struct SchedulerOptions {
 
 class Scheduler {
  public:
+  // Every work without an engine of its own (Work::engine) runs on `engine` (tests).
   Scheduler(const Engine& engine, SchedulerOptions options, Metrics* metrics);
+  // Every work must carry its engine (the server: model_slot.h), so weights can be reloaded;
+  // one without gets FAILED_PRECONDITION at Submit.
+  Scheduler(SchedulerOptions options, Metrics* metrics);
   ~Scheduler();  // cancels whatever is left and joins the threads
 
   // RESOURCE_EXHAUSTED when the request has too many rows or the queue is full (by count or
@@ -75,6 +79,7 @@ class Scheduler {
     std::vector<std::shared_ptr<Work>> fresh;  // to start, or to reject (expired, cancelled)
     bool stopping = false;
   };
+  Scheduler(const Engine* engine, SchedulerOptions options, Metrics* metrics);
   void Loop(int thread_index);
   // Gives the calling (compute or encoding) thread the kernel's default time slice, then the
   // nice increment and policy of the options: below the gRPC threads (thread_priority.h).
@@ -83,8 +88,9 @@ class Scheduler {
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
+  const Engine* EngineOf(const Work& w) const { return w.engine ? w.engine.get() : engine_; }
 
-  const Engine& engine_;
+  const Engine* const engine_;  // for works without one; nullptr: none
   const SchedulerOptions options_;
   Metrics* metrics_;
   const TimeSource& clock_;

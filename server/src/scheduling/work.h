@@ -7,7 +7,9 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -20,6 +22,10 @@ namespace equidiff::server {
 
 struct Work {
   PreparedRequest request;
+  // The weights this call runs on, pinned when it was prepared (model_slot.h): a reload never
+  // changes them under a running call. nullptr: the scheduler's own engine (tests).
+  std::shared_ptr<const Engine> engine;
+  std::string model_version;  // how replies and logs name `engine` (empty with no engine)
   std::optional<Clock::time_point> deadline;  // on the scheduler's clock
   std::atomic<bool> cancelled{false};
   std::atomic<bool> deadline_passed{false};  // gRPC cancelled the call because its deadline passed
