@@ -2,7 +2,7 @@
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 set(gen ${CMAKE_CURRENT_BINARY_DIR})
 set(generated)
-foreach(name equidiff/v1/equidiff grpc/health/v1/health)
+foreach(name equidiff/v1/equidiff equidiff/v1/admin grpc/health/v1/health)
   set(out ${gen}/${name}.pb.cc ${gen}/${name}.pb.h ${gen}/${name}.grpc.pb.cc ${gen}/${name}.grpc.pb.h)
   add_custom_command(
     OUTPUT ${out}

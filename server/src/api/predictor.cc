@@ -13,18 +13,19 @@ std::string SamplerName(const SamplerSpec& s) {
 
 }  // namespace
 
-Predictor::Predictor(const Engine& engine, Scheduler* scheduler, Metrics* metrics, std::string model_version,
-                     Limits limits)
-    : engine_(engine), scheduler_(scheduler), metrics_(metrics), model_version_(std::move(model_version)),
-      limits_(limits) {}
+Predictor::Predictor(const ModelSlot* model, Scheduler* scheduler, Metrics* metrics, Limits limits)
+    : model_(model), scheduler_(scheduler), metrics_(metrics), limits_(limits) {}
 
 absl::StatusOr<std::shared_ptr<Work>> Predictor::Prepare(const v1::PredictRequest& request,
                                                          std::chrono::system_clock::time_point deadline) const {
   if (!serving_) return absl::UnavailableError("server is not serving (starting or shutting down)");
-  auto prepared = ParseRequest(request, engine_.config(), limits_);
+  const std::shared_ptr<const ServedModel> model = model_->Get();
+  auto prepared = ParseRequest(request, model->engine->config(), limits_);
   if (!prepared.ok()) return prepared.status();
   auto work = std::make_shared<Work>();
   work->request = std::move(*prepared);
+  work->engine = model->engine;
+  work->model_version = model->model_version;
   if (deadline < std::chrono::system_clock::time_point::max() - std::chrono::hours(24 * 365))
     work->deadline = scheduler_->clock().Now() +
                      std::chrono::duration_cast<Clock::duration>(deadline - std::chrono::system_clock::now());
@@ -32,7 +33,7 @@ absl::StatusOr<std::shared_ptr<Work>> Predictor::Prepare(const v1::PredictReques
 }
 
 absl::Status Predictor::Submit(const std::shared_ptr<Work>& work, Callbacks cb) const {
-  const double dt = engine_.config().dt;
+  const double dt = work->engine->config().dt;
   if (cb.on_snapshot) {
     work->on_snapshot = [wants = std::move(cb.wants_snapshot), push = std::move(cb.on_snapshot)](
                             const Work& w, int iteration, int next_k, const Work::States& states) {
@@ -42,10 +43,10 @@ absl::Status Predictor::Submit(const std::shared_ptr<Work>& work, Callbacks cb) 
       push(std::move(msg));
     };
   }
-  work->on_done = [this, dt, done = std::move(cb.on_done)](const absl::Status& finished, Work& w) {
+  work->on_done = [dt, done = std::move(cb.on_done)](const absl::Status& finished, Work& w) {
     absl::Status status = finished;
     v1::PredictResponse reply;
-    if (status.ok()) status = BuildResponse(w, dt, model_version_, &reply);  // INTERNAL if any number is not finite
+    if (status.ok()) status = BuildResponse(w, dt, w.model_version, &reply);  // INTERNAL if any number is not finite
     done(status, status.ok() ? &reply : nullptr);
   };
   if (auto s = scheduler_->Submit(work); !s.ok()) {
@@ -62,7 +63,7 @@ RequestRecord Predictor::Begin(std::string transport, std::string method, std::s
   r.transport = std::move(transport);
   r.method = std::move(method);
   r.peer = std::move(peer);
-  r.model = model_version_;
+  r.model = model_version();
   r.trace_id = trace.trace_id;
   r.span_id = trace.span_id;
   r.parent_span_id = trace.parent_id;
@@ -87,6 +88,7 @@ void Predictor::Describe(const Work& w, RequestRecord* r) {
   r->context_ms = w.context_ms;
   r->diffusion_ms = w.diffusion_ms;
   r->total_ms = w.total_ms;
+  if (!w.model_version.empty()) r->model = w.model_version;  // the weights it ran on
 }
 
 void Predictor::Finished(RequestRecord record, const std::string& code) const {

@@ -17,6 +17,7 @@
 #include "equidiff/engine.h"
 #include "equidiff/v1/equidiff.pb.h"
 #include "ops/metrics.h"
+#include "scheduling/model_slot.h"
 #include "scheduling/prepared_request.h"
 #include "scheduling/scheduler.h"
 
@@ -24,19 +25,20 @@ namespace equidiff::server {
 
 class Predictor {
  public:
-  Predictor(const Engine& engine, Scheduler* scheduler, Metrics* metrics, std::string model_version, Limits limits);
+  // Each call is parsed with, and pinned to, the weights `model` holds when it is prepared.
+  Predictor(const ModelSlot* model, Scheduler* scheduler, Metrics* metrics, Limits limits);
 
   // While false every call gets UNAVAILABLE (not ready / draining).
   void SetServing(bool serving) { serving_ = serving; }
   bool serving() const { return serving_; }
   // Where finished calls are logged (nullptr: nowhere); set before serving.
   void SetRequestLog(RequestLog* log) { log_ = log; }
-  const std::string& model_version() const { return model_version_; }
-  const Engine& engine() const { return engine_; }
+  std::string model_version() const { return model_->Get()->model_version; }  // serving now
   Metrics& metrics() const { return *metrics_; }
 
-  // UNAVAILABLE when not serving, INVALID_ARGUMENT naming the field; else the work, with
-  // `deadline` (system clock; time_point::max() for none) converted to the scheduler's clock.
+  // UNAVAILABLE when not serving, INVALID_ARGUMENT naming the field; else the work, pinned to
+  // the weights serving now (Work::engine), with `deadline` (system clock; time_point::max()
+  // for none) converted to the scheduler's clock.
   absl::StatusOr<std::shared_ptr<Work>> Prepare(const v1::PredictRequest& request,
                                                 std::chrono::system_clock::time_point deadline) const;
 
@@ -62,10 +64,9 @@ class Predictor {
   void Finished(RequestRecord record, const absl::Status& status) const;
 
  private:
-  const Engine& engine_;
+  const ModelSlot* model_;
   Scheduler* scheduler_;
   Metrics* metrics_;
-  const std::string model_version_;
   const Limits limits_;
   RequestLog* log_ = nullptr;
   std::atomic<bool> serving_{false};

@@ -163,9 +163,9 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 
 }  // namespace
 
-EquiDiffService::EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info)
-    : engine_(engine), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)),
-      predictor_(engine, scheduler, metrics, info_.model_version, info_.limits) {}
+EquiDiffService::EquiDiffService(const ModelSlot* model, Scheduler* scheduler, Metrics* metrics, ServiceInfo info)
+    : model_(model), scheduler_(scheduler), metrics_(metrics), info_(std::move(info)),
+      predictor_(model, scheduler, metrics, info_.limits) {}
 
 absl::StatusOr<std::shared_ptr<Work>> EquiDiffService::MakeWork(grpc::CallbackServerContext* ctx,
                                                                 const grpc::ByteBuffer& bytes, RequestRecord* record) {
@@ -249,14 +249,16 @@ grpc::ServerUnaryReactor* EquiDiffService::GetModelInfo(grpc::CallbackServerCont
 v1::ModelInfo EquiDiffService::ModelInfoMessage() const {
   v1::ModelInfo info;
   v1::ModelInfo* response = &info;
-  const auto& meta = engine_.metadata();
+  const std::shared_ptr<const ServedModel> model = model_->Get();
+  const Engine& engine = *model->engine;
+  const auto& meta = engine.metadata();
   auto get = [&](const char* key) {
     auto it = meta.find(key);
     return it == meta.end() ? std::string() : it->second;
   };
-  response->set_model_version(info_.model_version);
+  response->set_model_version(model->model_version);
   response->set_config_json(get("config"));
-  response->set_weights_sha256(info_.weights_sha256);
+  response->set_weights_sha256(model->weights_sha256);
   nlohmann::json training = nlohmann::json::object();
   for (const char* k : {"training_data", "training_steps", "training_wall_minutes", "git_commit"})
     if (!get(k).empty()) training[k] = get(k);
@@ -273,8 +275,8 @@ v1::ModelInfo EquiDiffService::ModelInfoMessage() const {
   response->set_kernel_isa(info_.engine.kernel_isa);
   response->set_compute_threads(info_.engine.compute_threads);
   response->set_step_threads(info_.engine.step_threads);
-  if (!engine_.config().calibration.horizons_s.empty())
-    response->set_calibration_json(CalibrationJson(engine_.config().calibration));
+  if (!engine.config().calibration.horizons_s.empty())
+    response->set_calibration_json(CalibrationJson(engine.config().calibration));
   return info;
 }
 

@@ -22,9 +22,8 @@ struct CallLimits {
   int64_t max_queue_work = 0;
 };
 
+// The model itself (version, sha, metadata) comes from the ModelSlot at each call.
 struct ServiceInfo {
-  std::string model_version;
-  std::string weights_sha256;
   Limits limits;
   CallLimits call_limits;
   EngineFacts engine;
@@ -37,12 +36,13 @@ using RawEquiDiffService = v1::EquiDiff::WithRawCallbackMethod_Predict<
 
 class EquiDiffService final : public RawEquiDiffService {
  public:
-  EquiDiffService(const Engine& engine, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
+  // GetModelInfo and every call name the weights `model` holds at the time (reloads swap them).
+  EquiDiffService(const ModelSlot* model, Scheduler* scheduler, Metrics* metrics, ServiceInfo info);
   // While false every call gets UNAVAILABLE (not ready / draining), over gRPC and HTTP alike.
   void SetServing(bool serving) { predictor_.SetServing(serving); }
   // The front door both transports call (predictor.h); the HTTP/JSON API shares this one.
   Predictor& predictor() { return predictor_; }
-  // GetModelInfo's reply.
+  // GetModelInfo's reply, for the weights serving now.
   v1::ModelInfo ModelInfoMessage() const;
 
   grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
@@ -57,7 +57,7 @@ class EquiDiffService final : public RawEquiDiffService {
   absl::StatusOr<std::shared_ptr<Work>> MakeWork(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
                                                  RequestRecord* record);
 
-  const Engine& engine_;
+  const ModelSlot* model_;
   Scheduler* scheduler_;
   Metrics* metrics_;
   const ServiceInfo info_;

@@ -28,28 +28,25 @@ void SetHealth(grpc::Server& server, bool serving) {
 
 absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const std::string& weights_path,
                                                                         ServerOptions options) {
-  auto engine = Engine::Load(weights_path, {options.precision});
-  if (!engine.ok()) return engine.status();
-  spdlog::info("precision {} (requested {}), {} kernels", PrecisionName((*engine)->precision()),
-               PrecisionName(options.precision), KernelIsaName(SelectedKernelIsa()));
-  auto sha = FileSha256(weights_path);
-  if (!sha.ok()) return sha.status();
+  std::unique_ptr<InferenceServer> s(new InferenceServer());
+  // Validates the file completely (model_manager.h): the server does not start on a bad one.
+  auto models = ModelManager::Create(weights_path, {options.precision}, &s->metrics_);
+  if (!models.ok()) return models.status();
   if (options.scheduler.max_batch_rows < 1) return absl::InvalidArgumentError("--max_batch_rows must be >= 1");
   if (options.limits.max_samples < 1) return absl::InvalidArgumentError("--max_samples must be >= 1");
-
-  std::unique_ptr<InferenceServer> s(new InferenceServer());
-  s->engine_ = std::move(*engine);
-  s->scheduler_ = std::make_unique<Scheduler>(*s->engine_, options.scheduler, &s->metrics_);
+  s->models_ = std::move(*models);
+  const auto model = s->models_->current();
+  spdlog::info("precision {} (requested {}), {} kernels", PrecisionName(model->engine->precision()),
+               PrecisionName(options.precision), KernelIsaName(SelectedKernelIsa()));
+  s->scheduler_ = std::make_unique<Scheduler>(options.scheduler, &s->metrics_);
   ServiceInfo info;
-  info.weights_sha256 = *sha;
-  info.model_version = absl::StrCat(VariantName(s->engine_->config().variant), "-", sha->substr(0, 12));
   info.limits = options.limits;
   info.call_limits = {options.scheduler.max_request_rows, options.scheduler.max_batch_rows,
                       options.scheduler.max_queue_size, options.max_message_bytes, options.scheduler.max_queue_work};
-  info.engine = {PrecisionName(s->engine_->precision()), KernelIsaName(SelectedKernelIsa()),
+  info.engine = {PrecisionName(model->engine->precision()), KernelIsaName(SelectedKernelIsa()),
                  options.scheduler.compute_threads, options.scheduler.step_threads};
   s->metrics_.SetEngineFacts(info.engine);
-  s->service_ = std::make_unique<EquiDiffService>(*s->engine_, s->scheduler_.get(), &s->metrics_, info);
+  s->service_ = std::make_unique<EquiDiffService>(s->models_->slot(), s->scheduler_.get(), &s->metrics_, info);
 
   auto credentials = MakeServerCredentials(options.tls);
   if (!credentials.ok()) return credentials.status();
@@ -79,6 +76,10 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
       grpc::ServerBuilder::experimental_type::ExternalConnectionType::FROM_FD, *credentials);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.RegisterService(s->service_.get());
+  if (options.enable_admin_rpc) {
+    s->admin_ = std::make_unique<AdminService>(s->models_.get());
+    builder.RegisterService(s->admin_.get());
+  }
   s->acceptor_ = std::make_unique<ConnectionAcceptor>(*listen_fd, std::move(grpc_side));
   s->server_ = builder.BuildAndStart();
   if (!s->server_) return absl::UnavailableError(absl::StrCat("--address ", options.address, ": gRPC did not start"));
@@ -87,9 +88,9 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   s->service_->SetServing(true);
   s->serving_ = true;
   s->lifecycle_.MoveTo(Lifecycle::State::kServing);
-  spdlog::info("serving {} on port {} ({}; model {}, {} compute threads, max {} rows per batch)", weights_path,
-               s->port_, DescribeTransport(options.tls), info.model_version, options.scheduler.compute_threads,
-               options.scheduler.max_batch_rows);
+  spdlog::info("serving {} on port {} ({}; model {}, {} compute threads, max {} rows per batch{})", weights_path,
+               s->port_, DescribeTransport(options.tls), model->model_version, options.scheduler.compute_threads,
+               options.scheduler.max_batch_rows, options.enable_admin_rpc ? "; admin RPC on" : "");
   return s;
 }
 
@@ -128,7 +129,7 @@ void InferenceServer::Shutdown(std::chrono::milliseconds grace, std::chrono::mil
 InferenceServer::~InferenceServer() {
   if (server_) Shutdown(std::chrono::milliseconds(0));
   http_api_.reset();  // its handlers wait on the scheduler's calls: stopped before it
-  scheduler_.reset();  // joins compute threads before the engine goes
+  scheduler_.reset();  // joins the compute threads (their batches hold engines) before the models go
 }
 
 // The request log (--request_log) and the HTTP/JSON API (--http_address), both off when empty.

@@ -14,8 +14,10 @@
 #include "grpcpp/grpcpp.h"
 #include "ops/http_api.h"
 #include "ops/http_endpoint.h"
+#include "ops/admin_service.h"
 #include "ops/lifecycle.h"
 #include "ops/metrics.h"
+#include "ops/model_manager.h"
 #include "scheduling/scheduler.h"
 #include "api/service.h"
 #include "transport/tls_options.h"
@@ -37,6 +39,9 @@ struct ServerOptions {
   int http_timeout_seconds = 10;  // read and write timeout of each connection
   std::string web_dir;            // GET / and /web/...: the browser page's files; empty = none
   std::string request_log;        // "stderr" or a file: one JSON line per call; empty = off
+  // Serve equidiff.v1.Admin (ReloadWeights) on the gRPC port: for operators only
+  // (docs/serving.md#reloading-weights). Reload() works either way.
+  bool enable_admin_rpc = false;
 };
 
 class InferenceServer {
@@ -47,7 +52,14 @@ class InferenceServer {
   int port() const { return port_; }
   int metrics_port() const { return metrics_port_; }
   int http_port() const { return http_port_; }  // the HTTP/JSON API's (0 when off)
-  const Engine& engine() const { return *engine_; }
+  // The weights serving new calls now. engine()'s reference is good until the next reload.
+  const Engine& engine() const { return *models_->current()->engine; }
+  std::shared_ptr<const ServedModel> model() const { return models_->current(); }
+  // Loads, validates and switches to `path` (empty: the startup --weights file); what the
+  // admin RPC and SIGHUP call. On error the old weights keep serving (model_manager.h).
+  absl::StatusOr<ModelManager::Reloaded> ReloadWeights(const std::string& path, const std::string& expected_sha256 = {}) {
+    return models_->Reload(path, expected_sha256);
+  }
   Metrics& metrics() { return metrics_; }
 
   // Health goes NOT_SERVING at once. With `lame_duck` > 0 calls are still admitted and served
@@ -62,11 +74,12 @@ class InferenceServer {
  private:
   InferenceServer() = default;
   absl::Status StartHttpApiAndLog(const ServerOptions& options);
-  std::unique_ptr<Engine> engine_;
   Metrics metrics_;
+  std::unique_ptr<ModelManager> models_;
   std::unique_ptr<RequestLog> request_log_;  // outlives the scheduler and the services, which write to it
   std::unique_ptr<Scheduler> scheduler_;
   std::unique_ptr<EquiDiffService> service_;
+  std::unique_ptr<AdminService> admin_;  // with enable_admin_rpc
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<ConnectionAcceptor> acceptor_;
   std::atomic<bool> serving_{false};  // what /healthz reports (declared before http_, which reads it)

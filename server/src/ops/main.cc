@@ -69,6 +69,10 @@ ABSL_FLAG(int, http_threads, 16, "HTTP/JSON connections served at once (each cal
 ABSL_FLAG(int, http_timeout_seconds, 10, "read and write timeout of each HTTP/JSON connection");
 ABSL_FLAG(std::string, web_dir, EQUIDIFF_DEFAULT_WEB_DIR,
           "folder served at GET / (index.html) and GET /web/... on --http_address; empty: none");
+ABSL_FLAG(bool, enable_admin_rpc, false,
+          "serve equidiff.v1.Admin (ReloadWeights: load, validate and switch to a weights file on this machine) on "
+          "the gRPC port, with its TLS; for operators only: enable it behind mutual TLS or on a port only they reach. "
+          "SIGHUP reloads --weights either way");
 ABSL_FLAG(std::string, request_log, "",
           "one JSON line per call (gRPC and HTTP) to stderr or to this file (appended), written off the serving "
           "threads (dropped and counted in equidiff_request_log_dropped_total when it cannot keep up); empty: off");
@@ -153,11 +157,12 @@ int main(int argc, char** argv) {
   }
   spdlog::set_level(level);
   RaiseDescriptorLimit();
-  // Block the shutdown signals in every thread; one thread waits for them.
+  // Block the shutdown signals and SIGHUP (reload the weights) in every thread; main waits for them.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   equidiff::server::ServerOptions o;
@@ -193,6 +198,7 @@ int main(int argc, char** argv) {
   o.http_timeout_seconds = absl::GetFlag(FLAGS_http_timeout_seconds);
   o.web_dir = absl::GetFlag(FLAGS_web_dir);
   o.request_log = absl::GetFlag(FLAGS_request_log);
+  o.enable_admin_rpc = absl::GetFlag(FLAGS_enable_admin_rpc);
   if (o.http_threads < 1 || o.http_timeout_seconds < 1) {
     std::fprintf(stderr, "--http_threads %d --http_timeout_seconds %d: expected 1 or more\n", o.http_threads,
                  o.http_timeout_seconds);
@@ -212,7 +218,12 @@ int main(int argc, char** argv) {
   std::printf("listening on port %d\n", (*server)->port());
   std::fflush(stdout);
   int sig = 0;
-  sigwait(&signals, &sig);
+  // SIGHUP: reload --weights (validated first; a bad file leaves the old weights serving).
+  while (sigwait(&signals, &sig) == 0 && sig == SIGHUP) {
+    spdlog::info("received SIGHUP: reloading {}", absl::GetFlag(FLAGS_weights));
+    auto r = (*server)->ReloadWeights("");  // logs its outcome, failures included
+    (void)r;
+  }
   spdlog::info("received signal {}", sig);
   // Shutdown runs on its own thread (server/src/ops/lifecycle.h); here a second signal cuts the lame duck short.
   std::thread stopping([&] {
@@ -221,7 +232,9 @@ int main(int argc, char** argv) {
   });
   const timespec poll{0, 100'000'000};
   while (!(*server)->lifecycle().WaitUntilAtLeast(equidiff::server::Lifecycle::State::kDraining, std::chrono::milliseconds(0))) {
-    if (sigtimedwait(&signals, nullptr, &poll) > 0) (*server)->lifecycle().CutLameDuckShort();
+    const int got = sigtimedwait(&signals, nullptr, &poll);
+    if (got == SIGHUP) spdlog::warn("SIGHUP while shutting down: weights not reloaded");
+    else if (got > 0) (*server)->lifecycle().CutLameDuckShort();
   }
   stopping.join();
   return 0;

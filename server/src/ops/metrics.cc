@@ -60,6 +60,15 @@ std::string Metrics::Render() const {
                   "# TYPE equidiff_engine_info gauge\nequidiff_engine_info{precision=\"", engine_.precision,
                   "\",kernel_isa=\"", engine_.kernel_isa, "\",compute_threads=\"", engine_.compute_threads,
                   "\",step_threads=\"", engine_.step_threads, "\"} 1\n");
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    absl::StrAppend(&out, "# HELP equidiff_model_info The weights serving new calls (always 1; changes on a reload).\n"
+                    "# TYPE equidiff_model_info gauge\nequidiff_model_info{model_version=\"", model_version_,
+                    "\",weights_sha256=\"", weights_sha256_, "\"} 1\n");
+  }
+  absl::StrAppend(&out, "# HELP equidiff_model_reloads_total Weights reloads (admin RPC or SIGHUP) by result.\n"
+                  "# TYPE equidiff_model_reloads_total counter\nequidiff_model_reloads_total{result=\"ok\"} ",
+                  reloads_ok_.load(), "\nequidiff_model_reloads_total{result=\"failed\"} ", reloads_failed_.load(), "\n");
   out += queue_seconds_.Render("equidiff_queue_seconds", "Time from acceptance to the first diffusion step.");
   out += compute_seconds_.Render("equidiff_compute_seconds", "Time from the first diffusion step to the reply.");
   out += step_seconds_.Render("equidiff_step_seconds", "Duration of one batched diffusion step.");

@@ -54,11 +54,21 @@ class Metrics {
   void RequestLogDropped() { request_log_dropped_ += 1; }
   // Set once before serving; rendered as equidiff_engine_info{...} 1.
   void SetEngineFacts(const EngineFacts& facts) { engine_ = facts; }
+  // The weights serving now (ops/model_manager.h): equidiff_model_info{model_version,weights_sha256} 1.
+  void SetModel(const std::string& model_version, const std::string& weights_sha256) {
+    std::lock_guard<std::mutex> l(mu_);
+    model_version_ = model_version;
+    weights_sha256_ = weights_sha256;
+  }
+  // A weights reload ended: equidiff_model_reloads_total{result="ok"|"failed"}.
+  void ModelReloaded(bool ok) { (ok ? reloads_ok_ : reloads_failed_) += 1; }
   std::string Render() const;
 
  private:
   mutable std::mutex mu_;
   EngineFacts engine_;
+  std::string model_version_, weights_sha256_;  // under mu_
+  std::atomic<uint64_t> reloads_ok_{0}, reloads_failed_{0};
   std::map<std::pair<std::string, std::string>, uint64_t> requests_;
   Histogram queue_seconds_, compute_seconds_, step_seconds_, batch_rows_;
   std::atomic<uint64_t> samples_total_{0}, steps_total_{0}, sample_steps_total_{0};
