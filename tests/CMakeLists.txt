@@ -248,7 +248,7 @@ function(equidiff_help_test target flags)
     COMMAND ${CMAKE_COMMAND} -DBINARY=$<TARGET_FILE:${target}> -DFLAGS=${flags} -P ${CMAKE_CURRENT_SOURCE_DIR}/help_test.cmake)
 endfunction()
 equidiff_help_test(equidiff_server
-  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin,http_address,http_threads,http_timeout_seconds,web_dir,request_log")
+  "address,weights,metrics_address,max_batch_rows,max_queue_delay_ms,max_queue_size,compute_threads,step_threads,max_samples,max_agents,max_message_bytes,drain_seconds,log_level,ssl_cert,ssl_key,ssl_client_ca,precision,prefetch_contexts,admission_margin,http_address,http_threads,http_timeout_seconds,web_dir,request_log,enable_admin_rpc")
 equidiff_help_test(equidiff_client
   "address,scene,ngsim,vehicle,frame,data,index,samples,seed,sampler,ddim_steps,svg,json,save_scene,every,deadline,concurrency,rate,duration,warmup,sweep,max_scenes,json_out,ca,cert,key")
 equidiff_help_test(equidiff_eval_tool "weights,data,max_scenes,samples,sampler,ddim_steps,seed,rotate,threads,json,scenes_json,name,precision")
@@ -402,3 +402,13 @@ endif()
 set_tests_properties(web_page_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
   ENVIRONMENT "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1;PUPPETEER_SKIP_DOWNLOAD=1")
 # ---- end issue 31 ----
+
+# ---- Issue 28, point 2: weights reload without restart (docs/serving.md#reloading-weights) ----
+add_executable(reload_test reload_test.cc)
+target_link_libraries(reload_test PRIVATE equidiff_server_lib equidiff_test_support GTest::gmock GTest::gtest_main)
+target_compile_definitions(reload_test PRIVATE EQUIDIFF_SERVER_BIN="$<TARGET_FILE:equidiff_server>"
+  EQUIDIFF_SHIPPED_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")
+add_dependencies(reload_test equidiff_server)
+add_test(NAME reload_test COMMAND reload_test)
+set_tests_properties(reload_test PROPERTIES TIMEOUT 300)
+# ---- end issue 28, point 2 ----
