@@ -4,7 +4,8 @@
 #   train  the PyTorch trainer (training/train.py); its datasets come from build_dataset (serve)
 #   sim    SUMO and the simulation scripts (scripts/simulate.sh, scripts/calibrate.sh)
 #   test   everything the whole suite (scripts/test.sh) needs: every profile above, the test
-#          frameworks, clang (fuzzing), and Chromium with Node.js/npm (the browser test)
+#          frameworks, clang (fuzzing), Chromium with Node.js/npm (the browser test), curl (the
+#          HTTP API's curl test)
 # usage: scripts/install-deps.sh [--simulate] [serve|train|sim|test]...   (no argument: test)
 #   --simulate: apt-get's dry run (lists the "Inst" lines, installs nothing)
 set -euo pipefail
@@ -18,7 +19,7 @@ sim_pkgs=(sumo sumo-tools python3 python3-numpy python3-matplotlib)
 test_pkgs=("${serve_pkgs[@]}" "${train_pkgs[@]}" "${sim_pkgs[@]}"
   git ca-certificates libgtest-dev libgmock-dev openssl clang libclang-rt-14-dev
   python3-pytest python3-grpcio python3-protobuf python3-yaml python3-pip python3-setuptools python3-wheel
-  chromium nodejs npm)
+  chromium nodejs npm curl)
 
 simulate=()
 if [ "${1:-}" = --simulate ]; then simulate=(--simulate); shift; fi
