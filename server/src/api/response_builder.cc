@@ -53,7 +53,11 @@ absl::Status BuildResponse(const Work& w, double dt, const std::string& model_ve
     // The statistics are those of the returned samples: calibrated first (a copy; the identity,
     // as for raw_samples, leaves them as drawn).
     std::vector<std::vector<Point>> samples = w.samples[i];
-    ApplyCalibration(w.request.calibration, w.request.agents[target.ref.agent], dt, &samples);
+    if (!w.request.calibration.IsIdentity()) {
+      if (target.ref.agent < 0 || target.ref.agent >= static_cast<int>(w.request.agents.size()))
+        return absl::InternalError(absl::StrCat("target '", target.id, "' has no agent track to calibrate along"));
+      ApplyCalibration(w.request.calibration, w.request.agents[target.ref.agent], dt, &samples);
+    }
     const std::vector<StepStats> stats = ComputeStepStats(samples, target.heading, dt);
     if (auto s = CheckFinite(target.id, samples, stats); !s.ok()) return s;
     for (const StepStats& s : stats) {
