@@ -19,7 +19,10 @@ sim_pkgs=(sumo sumo-tools python3 python3-numpy python3-matplotlib)
 test_pkgs=("${serve_pkgs[@]}" "${train_pkgs[@]}" "${sim_pkgs[@]}"
   git ca-certificates libgtest-dev libgmock-dev openssl clang libclang-rt-14-dev
   python3-pytest python3-grpcio python3-protobuf python3-yaml python3-pip python3-setuptools python3-wheel
-  chromium nodejs npm curl)
+  chromium curl)
+# Debian's npm conflicts with a Node.js that bundles its own npm (NodeSource's nodejs, as on some
+# CI machines): the Debian pair is added only where no npm command exists yet.
+command -v npm >/dev/null 2>&1 || test_pkgs+=(nodejs npm)
 
 simulate=()
 if [ "${1:-}" = --simulate ]; then simulate=(--simulate); shift; fi
