@@ -40,9 +40,10 @@ add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.c
   src/ops/http_api.cc src/ops/model_manager.cc src/ops/admin_service.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_api equidiff_transport PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
+# ServerOptions' default web page folder (inference_server.h), the source tree's web/.
+target_compile_definitions(equidiff_server_lib PUBLIC EQUIDIFF_DEFAULT_WEB_DIR="${CMAKE_SOURCE_DIR}/web")
 
 add_executable(equidiff_server src/ops/main.cc)
 target_link_libraries(equidiff_server PRIVATE equidiff_server_lib absl::flags absl::flags_parse absl::flags_usage)
 target_compile_definitions(equidiff_server PRIVATE
-  EQUIDIFF_DEFAULT_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors"
-  EQUIDIFF_DEFAULT_WEB_DIR="${CMAKE_SOURCE_DIR}/web")
+  EQUIDIFF_DEFAULT_WEIGHTS="${CMAKE_SOURCE_DIR}/model/weights/equidiff-us101.safetensors")

@@ -12,6 +12,7 @@
 #include "gtest/gtest.h"
 #include "ops/inference_server.h"
 #include "support/scene_request.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -43,7 +44,7 @@ v1::PredictRequest RequestFor(const Scene& s, int samples, uint64_t seed, bool r
 }
 
 TEST(CalibrationServerTest, ReportsAndAppliesTheCalibrationAndRawSamplesAreTheModels) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   auto server = InferenceServer::Start(CalibratedWeights(), o);
   ASSERT_TRUE(server.ok()) << server.status();

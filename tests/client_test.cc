@@ -16,6 +16,7 @@
 #include "sampler_flag.h"
 #include "scene_json.h"
 #include "svg_plot.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::client {
 namespace {
@@ -65,7 +66,7 @@ TEST(SceneJsonTest, BadInputsNameTheProblem) {
 class ClientServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    server::ServerOptions o;
+    server::ServerOptions o = equidiff::testing::LoopbackServerOptions();
     o.address = "127.0.0.1:0";
     auto s = server::InferenceServer::Start(testing::FixtureDir() + "/parity_weights.safetensors", o);
     ASSERT_TRUE(s.ok()) << s.status();
@@ -223,7 +224,7 @@ TEST_F(ClientServerTest, ShortRunsReturnOnlyAfterTheirLastCallback) {
 // The channel every subcommand uses spreads calls over all listed servers (a pick-first channel
 // would send every call to the first).
 TEST_F(ClientServerTest, AddressListSpreadsCallsOverEveryServer) {
-  server::ServerOptions o;
+  server::ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   auto second = server::InferenceServer::Start(testing::FixtureDir() + "/parity_weights.safetensors", o);
   ASSERT_TRUE(second.ok()) << second.status();

@@ -28,6 +28,7 @@
 #include "nlohmann/json.hpp"
 #include "ops/inference_server.h"
 #include "support/certificates_test.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -39,9 +40,7 @@ void WaitFor(const std::function<bool()>& done, int tries, std::chrono::millisec
   for (int i = 0; i < tries && !done(); ++i) std::this_thread::sleep_for(every);
 }
 
-std::unique_ptr<InferenceServer> StartServer(ServerOptions o = {}) {
-  o.address = "127.0.0.1:0";
-  o.metrics_address = "127.0.0.1:0";
+std::unique_ptr<InferenceServer> StartServer(ServerOptions o = equidiff::testing::LoopbackServerOptions()) {
   o.http_address = "127.0.0.1:0";
   auto s = InferenceServer::Start(EQUIDIFF_SHIPPED_WEIGHTS, o);
   EXPECT_TRUE(s.ok()) << s.status();
@@ -267,7 +266,7 @@ TEST_F(HttpApiTest, ModelInfoAndHealth) {
 }
 
 TEST(HttpApiLimits, BodyOverTheLimitIs413) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.max_message_bytes = 64 << 10;
   auto server = StartServer(o);
   ASSERT_NE(server, nullptr);
@@ -280,7 +279,7 @@ TEST(HttpApiLimits, BodyOverTheLimitIs413) {
 }
 
 TEST(HttpApiLimits, SlowClientDoesNotHoldTheServer) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.http_threads = 2;
   o.http_timeout_seconds = 2;
   auto server = StartServer(o);
@@ -331,7 +330,7 @@ TEST(HttpApiStatic, ServesFilesWithTypesAndRefusesTraversal) {
   ASSERT_NE(mkdtemp(dir.data()), nullptr);
   std::ofstream(dir + "/index.html") << "<!doctype html><title>t</title>";
   std::ofstream(dir + "/app.js") << "console.log(1);";
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.web_dir = dir;
   auto server = StartServer(o);
   ASSERT_NE(server, nullptr);
@@ -435,7 +434,7 @@ TEST(RequestLogServerTest, OneLinePerCallAndTraceparentEchoedOnBothTransports) {
   const std::string incoming = "00-" + trace + "-" + parent + "-01";
   std::string grpc_echo, http_echo, fresh_echo;
   {
-    ServerOptions o;
+    ServerOptions o = equidiff::testing::LoopbackServerOptions();
     o.request_log = log;
     auto server = StartServer(o);
     ASSERT_NE(server, nullptr);
@@ -498,7 +497,7 @@ TEST(RequestLogServerTest, OneLinePerCallAndTraceparentEchoedOnBothTransports) {
 class HttpTlsTest : public testing::CertificatesTest {
  protected:
   std::unique_ptr<InferenceServer> Start(bool mutual) {
-    ServerOptions o;
+    ServerOptions o = equidiff::testing::LoopbackServerOptions();
     o.tls = {File("server.pem"), File("server.key"), mutual ? File("ca.pem") : ""};
     return StartServer(o);
   }

@@ -31,6 +31,7 @@
 #include "ops/inference_server.h"
 #include "support/scene_request.h"
 #include "support/scheduler_work.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -78,12 +79,12 @@ std::string SecondWeights() {
 }
 
 std::unique_ptr<InferenceServer> StartServer(const std::string& weights) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   o.metrics_address = "127.0.0.1:0";
   o.enable_admin_rpc = true;
-  o.scheduler.compute_threads = 1;
-  o.scheduler.step_threads = 1;
+  o.compute_threads = 1;
+  o.step_threads = 1;
   auto s = InferenceServer::Start(weights, o);
   EXPECT_TRUE(s.ok()) << s.status();
   return s.ok() ? std::move(*s) : nullptr;

@@ -24,6 +24,7 @@
 #include "httplib.h"
 #include "ops/inference_server.h"
 #include "api/response_builder.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -34,7 +35,7 @@ using ::testing::Not;
 std::string FixtureWeights() { return testing::FixtureDir() + "/parity_weights.safetensors"; }
 
 std::unique_ptr<InferenceServer> StartOnLoopback(const std::string& weights = FixtureWeights()) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   o.metrics_address = "127.0.0.1:0";
   auto s = InferenceServer::Start(weights, o);
@@ -65,7 +66,7 @@ struct ForeignListener {
 
 TEST(ServerStartupTest, MetricsAddressThatIsNotHostPortIsAClearError) {
   for (const char* bad : {"127.0.0.1:abc", "127.0.0.1", "127.0.0.1:70000", ":9090", "127.0.0.1:-1"}) {
-    ServerOptions o;
+    ServerOptions o = equidiff::testing::LoopbackServerOptions();
     o.address = "127.0.0.1:0";
     o.metrics_address = bad;
     auto s = InferenceServer::Start(FixtureWeights(), o);
@@ -78,7 +79,7 @@ TEST(ServerStartupTest, MetricsAddressThatIsNotHostPortIsAClearError) {
 TEST(ServerStartupTest, PortsHeldByAnotherProgramAreAClearError) {
   ForeignListener other;
   const std::string taken = "127.0.0.1:" + std::to_string(other.port);
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   o.metrics_address = taken;
   auto s = InferenceServer::Start(FixtureWeights(), o);
@@ -96,7 +97,7 @@ TEST(ServerStartupTest, PortsHeldByAnotherProgramAreAClearError) {
 TEST(ServerStartupTest, ASecondServerOnTheSamePortsIsRefused) {
   auto first = StartOnLoopback();
   ASSERT_NE(first, nullptr);
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   o.metrics_address = "127.0.0.1:" + std::to_string(first->metrics_port());
   auto second = InferenceServer::Start(FixtureWeights(), o);

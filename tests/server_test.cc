@@ -17,8 +17,11 @@
 #include "gtest/gtest.h"
 #include "httplib.h"
 #include "ops/inference_server.h"
+#include "absl/strings/str_cat.h"
+#include "ops/cpu_budget.h"
 #include "scheduling/step_times.h"
 #include "support/scene_request.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -27,9 +30,7 @@ using ::testing::HasSubstr;
 
 std::string Weights() { return testing::FixtureDir() + "/parity_weights.safetensors"; }
 
-std::unique_ptr<InferenceServer> StartServer(ServerOptions o = {}) {
-  o.address = "127.0.0.1:0";
-  if (o.metrics_address.empty()) o.metrics_address = "127.0.0.1:0";
+std::unique_ptr<InferenceServer> StartServer(ServerOptions o = equidiff::testing::LoopbackServerOptions()) {
   auto s = InferenceServer::Start(Weights(), o);
   EXPECT_TRUE(s.ok()) << s.status();
   return s.ok() ? std::move(*s) : nullptr;
@@ -194,7 +195,7 @@ TEST_F(ServerTest, BadInputsGetInvalidArgumentNamingTheField) {
 }
 
 TEST(ServerLimitsTest, OversizedMessageIsRejected) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.max_message_bytes = 16 << 10;
   auto server = StartServer(o);
   std::mt19937 gen(2);
@@ -207,7 +208,7 @@ TEST(ServerLimitsTest, OversizedMessageIsRejected) {
 }
 
 TEST(ServerLimitsTest, QueueFullIsResourceExhaustedAtOnce) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_queue_size = 1;
   o.scheduler.max_batch_rows = 1;
   o.limits.max_samples = 1000;
@@ -238,7 +239,7 @@ TEST(ServerLimitsTest, QueueFullIsResourceExhaustedAtOnce) {
 }
 
 TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 1;
   o.limits.max_samples = 1000;
   auto server = StartServer(o);
@@ -275,7 +276,7 @@ TEST(ServerLimitsTest, DeadlinesInQueueAndDuringDiffusion) {
 }
 
 TEST(ServerCancelTest, ClientCancelStopsTheRequest) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 1;  // 100 samples then take 100 x 200 steps, far longer than 30 ms
   auto server_ = StartServer(o);
   auto stub_ = Stub(server_->port());
@@ -331,11 +332,15 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
   ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &info).ok());
   EXPECT_EQ(info.weights_sha256().size(), 64u);
   EXPECT_THAT(info.config_json(), HasSubstr("\"channels\": 32"));
-  // The test server's defaults: fp32, one compute thread of one step thread, this CPU's kernels.
-  EXPECT_EQ(info.precision(), "fp32");
+  // The test server runs the binary's defaults: its precision where this CPU has it, threads from
+  // this process's CPU budget, this CPU's kernels.
+  const std::string precision = PrecisionName(ResolvePrecision(ServerOptions{}.precision));
+  const ThreadSplit threads = DefaultThreadSplit(ReadCpuBudget().usable);
+  EXPECT_EQ(ServerOptions{}.precision, Precision::kBf16);
+  EXPECT_EQ(info.precision(), precision);
   EXPECT_EQ(info.kernel_isa(), KernelIsaName(SelectedKernelIsa()));
-  EXPECT_EQ(info.compute_threads(), 1);
-  EXPECT_EQ(info.step_threads(), 1);
+  EXPECT_EQ(info.compute_threads(), threads.compute_threads);
+  EXPECT_EQ(info.step_threads(), threads.step_threads);
   auto health = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials()));
   grpc::ClientContext hctx;
@@ -348,8 +353,10 @@ TEST_F(ServerTest, ModelInfoHealthAndMetrics) {
   EXPECT_EQ(res->status, 200);
   EXPECT_THAT(res->body, HasSubstr("equidiff_requests_total{method=\"GetModelInfo\",code=\"OK\"} 1"));
   EXPECT_THAT(res->body, HasSubstr("equidiff_queue_depth 0"));
-  EXPECT_THAT(res->body, HasSubstr(std::string("equidiff_engine_info{precision=\"fp32\",kernel_isa=\"") +
-                                   KernelIsaName(SelectedKernelIsa()) + "\",compute_threads=\"1\",step_threads=\"1\"} 1"));
+  EXPECT_THAT(res->body, HasSubstr(absl::StrCat("equidiff_engine_info{precision=\"", precision, "\",kernel_isa=\"",
+                                                KernelIsaName(SelectedKernelIsa()), "\",compute_threads=\"",
+                                                threads.compute_threads, "\",step_threads=\"", threads.step_threads,
+                                                "\"} 1")));
 }
 
 // Sends `req` from its own thread and returns once its rows are in diffusion (`rows` active rows
@@ -368,7 +375,7 @@ std::future<grpc::Status> PredictUntilInDiffusion(InferenceServer& server, v1::P
 }
 
 TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 4;  // 100 samples: 25 waves of 200 steps, still running at shutdown
   auto server = StartServer(o);
   const int port = server->port();
@@ -406,7 +413,7 @@ TEST(ServerShutdownTest, DrainsWhileBusyGoesNotServingAndRefusesNewCalls) {
 }
 
 TEST(ServerStartTest, ServesTheShippedWeights) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   auto s = InferenceServer::Start(EQUIDIFF_SHIPPED_WEIGHTS, o);
   ASSERT_TRUE(s.ok()) << s.status();
@@ -422,7 +429,7 @@ TEST(ServerStartTest, ServesTheShippedWeights) {
 }
 
 TEST(ServerStartTest, RefusesBadWeights) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   auto s = InferenceServer::Start("/nonexistent/w.safetensors", o);
   EXPECT_FALSE(s.ok());
@@ -432,7 +439,7 @@ TEST(ServerStartTest, RefusesBadWeights) {
 // Admission (issue 12, rows 4 and 5): a row limit per request, small requests share the batch
 // with huge ones, and a call that cannot finish in time is refused at once, not mid-diffusion.
 TEST(ServerAdmissionTest, RowLimitIsResourceExhaustedNamingTheFlag) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_request_rows = 50;
   auto server = StartServer(o);
   std::mt19937 gen(2);
@@ -446,7 +453,7 @@ TEST(ServerAdmissionTest, RowLimitIsResourceExhaustedNamingTheFlag) {
 }
 
 TEST(ServerAdmissionTest, SmallRequestIsNotStuckBehindAHugeOne) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 4;  // the huge request alone would fill 100 waves of 200 steps
   o.limits.max_samples = 1000;
   auto server = StartServer(o);
@@ -466,7 +473,7 @@ TEST(ServerAdmissionTest, SmallRequestIsNotStuckBehindAHugeOne) {
 }
 
 TEST(ServerAdmissionTest, CallThatCannotFinishInTimeIsRefusedAtAdmission) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 4;
   o.limits.max_samples = 1000;
   auto server = StartServer(o);
@@ -530,7 +537,7 @@ v1::PredictRequest BigStream(std::mt19937& gen) {
 }
 
 TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.limits.max_samples = 1000;
   o.scheduler.max_batch_rows = 512;  // a stream runs in one batch
   auto server = StartServer(o);
@@ -552,7 +559,7 @@ TEST(ServerStreamTest, StreamNobodyReadsHoldsBoundedMemory) {
 }
 
 TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.limits.max_samples = 1000;
   o.scheduler.max_batch_rows = 512;
   auto server = StartServer(o);
@@ -568,8 +575,8 @@ TEST(ServerStreamTest, StreamNobodyReadsCountsAsDeadlineExceededNotOk) {
 }
 
 TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
-  ServerOptions o;
-  o.scheduler.compute_threads = 2;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
+  o.compute_threads = 2;
   o.scheduler.max_batch_rows = 64;
   o.scheduler.max_queue_delay_ms = 0;
   o.limits.max_samples = 1000;
@@ -604,7 +611,7 @@ TEST(ServerMetricsTest, ActiveRowsReturnToZeroAndSumOverComputeThreads) {
 // Snapshots (issue 12, row 10): every snapshot holds every sample, even when the stream
 // shares a busy batch; a stream larger than a batch is refused, naming the limit.
 TEST(ServerStreamTest, EverySnapshotHoldsEverySampleBesideABusyRequest) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.scheduler.max_batch_rows = 8;
   o.limits.max_samples = 1000;
   auto server = StartServer(o);

@@ -19,6 +19,7 @@
 #include "ops/inference_server.h"
 #include "support/certificates_test.h"
 #include "tls_credentials.h"
+#include "support/loopback_server_options.h"
 
 namespace equidiff::server {
 namespace {
@@ -28,7 +29,7 @@ using ::testing::HasSubstr;
 class TlsTest : public testing::CertificatesTest {
  protected:
   std::unique_ptr<InferenceServer> Start(bool mutual) {
-    ServerOptions o;
+    ServerOptions o = equidiff::testing::LoopbackServerOptions();
     o.address = "127.0.0.1:0";
     o.metrics_address = "127.0.0.1:0";
     o.tls = {File("server.pem"), File("server.key"), mutual ? File("ca.pem") : ""};
@@ -99,7 +100,7 @@ TEST_F(TlsTest, TheClientBinaryConnectsWithItsTlsFlags) {
 }
 
 TEST_F(TlsTest, BadTlsFilesStopStartUpNamingTheFlag) {
-  ServerOptions o;
+  ServerOptions o = equidiff::testing::LoopbackServerOptions();
   o.address = "127.0.0.1:0";
   const std::string weights = testing::FixtureDir() + "/parity_weights.safetensors";
   o.tls = {File("missing.pem"), File("server.key"), ""};

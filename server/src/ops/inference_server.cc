@@ -10,6 +10,7 @@
 #include "equidiff/kernel_isa.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "ops/cpu_budget.h"
 #include "transport/listen_address.h"
 #include "spdlog/spdlog.h"
 
@@ -24,6 +25,23 @@ void SetHealth(grpc::Server& server, bool serving) {
   health->SetServingStatus(v1::EquiDiff::service_full_name(), serving);
 }
 
+// Sets the scheduler's thread counts from compute_threads and step_threads, each 0 read as
+// "from the CPUs this process may use".
+absl::Status ResolveThreads(ServerOptions* o) {
+  if (o->compute_threads < 0 || o->step_threads < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("--compute_threads ", o->compute_threads, " --step_threads ",
+                                                   o->step_threads, ": expected 0 (automatic) or a positive count"));
+  }
+  const CpuBudget budget = ReadCpuBudget();
+  const ThreadSplit split = DefaultThreadSplit(budget.usable);
+  o->scheduler.compute_threads = o->compute_threads > 0 ? o->compute_threads : split.compute_threads;
+  o->scheduler.step_threads = o->step_threads > 0 ? o->step_threads : split.step_threads;
+  spdlog::info("{}: --compute_threads {}{} x --step_threads {}{}", Describe(budget), o->scheduler.compute_threads,
+               o->compute_threads > 0 ? "" : " (auto)", o->scheduler.step_threads,
+               o->step_threads > 0 ? "" : " (auto)");
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const std::string& weights_path,
@@ -34,6 +52,7 @@ absl::StatusOr<std::unique_ptr<InferenceServer>> InferenceServer::Start(const st
   if (!models.ok()) return models.status();
   if (options.scheduler.max_batch_rows < 1) return absl::InvalidArgumentError("--max_batch_rows must be >= 1");
   if (options.limits.max_samples < 1) return absl::InvalidArgumentError("--max_samples must be >= 1");
+  if (auto st = ResolveThreads(&options); !st.ok()) return st;
   s->models_ = std::move(*models);
   const auto model = s->models_->current();
   spdlog::info("precision {} (requested {}), {} kernels", PrecisionName(model->engine->precision()),

@@ -24,24 +24,33 @@
 
 namespace equidiff::server {
 
+// The one source of the server's defaults: equidiff_server's flags take theirs from a
+// default-constructed ServerOptions (main.cc), and in-process test servers get the same.
 struct ServerOptions {
-  std::string address = "0.0.0.0:50051";  // port 0 picks a free port
-  std::string metrics_address;             // host:port for /metrics and /healthz; empty = no endpoint
-  TlsOptions tls;                          // gRPC port only; the HTTP endpoint stays plaintext for probes
-  SchedulerOptions scheduler;
+  std::string address = "0.0.0.0:50051";          // port 0 picks a free port
+  std::string metrics_address = "0.0.0.0:9090";   // /metrics and /healthz; empty = no endpoint
+  TlsOptions tls;                                  // gRPC and HTTP/JSON ports; /metrics stays plaintext for probes
+  SchedulerOptions scheduler;                      // its thread counts are set by Start from the two below
+  // 0: from the CPUs this process may use (cpu_budget.h: affinity and cgroup quota).
+  int compute_threads = 0;  // batches stepping in parallel
+  int step_threads = 0;     // threads splitting each batch's steps
   Limits limits;
   int max_message_bytes = 4 << 20;
-  Precision precision = Precision::kFp32;  // the denoiser's products (--precision; docs/precision.md)
+  // bf16: measured within the seed-to-seed spread of fp32 and faster (docs/precision.md).
+  Precision precision = Precision::kBf16;
   // The HTTP/JSON API (docs/http-api.md): its own listener, TLS as the gRPC port (tls above),
   // bodies up to max_message_bytes. Empty address = off.
   std::string http_address;
   int http_threads = 16;          // connections served at once
   int http_timeout_seconds = 10;  // read and write timeout of each connection
-  std::string web_dir;            // GET / and /web/...: the browser page's files; empty = none
+  std::string web_dir = EQUIDIFF_DEFAULT_WEB_DIR;  // GET / and /web/...: the browser page's files; empty = none
   std::string request_log;        // "stderr" or a file: one JSON line per call; empty = off
   // Serve equidiff.v1.Admin (ReloadWeights) on the gRPC port: for operators only
   // (docs/serving.md#reloading-weights). Reload() works either way.
   bool enable_admin_rpc = false;
+  // What SIGTERM/SIGINT start (Shutdown's arguments in main.cc; lifecycle.h has the states).
+  double lame_duck_seconds = 5;  // health NOT_SERVING while calls are still served
+  double drain_seconds = 10;     // then how long running calls may finish
 };
 
 class InferenceServer {

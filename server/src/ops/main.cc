@@ -10,34 +10,48 @@
 #include "absl/flags/usage.h"
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
-#include "ops/cpu_budget.h"
 #include "ops/thread_priority.h"
 #include "ops/inference_server.h"
 #include "spdlog/spdlog.h"
 
-ABSL_FLAG(std::string, address, "0.0.0.0:50051", "gRPC listen address");
+// Each default is read from a default-constructed ServerOptions (inference_server.h), their one
+// source; the flags that only this binary has keep theirs here.
+namespace {
+const equidiff::server::ServerOptions& Defaults() {
+  static const equidiff::server::ServerOptions defaults;
+  return defaults;
+}
+}  // namespace
+
+ABSL_FLAG(std::string, address, Defaults().address, "gRPC listen address");
 ABSL_FLAG(std::string, weights, EQUIDIFF_DEFAULT_WEIGHTS, "EquiDiff weights file (safetensors)");
-ABSL_FLAG(std::string, metrics_address, "0.0.0.0:9090", "Prometheus /metrics HTTP address; empty to disable");
-ABSL_FLAG(int, max_batch_rows, 320, "sample rows per batched diffusion step (per compute thread)");
-ABSL_FLAG(double, max_queue_delay_ms, 0, "how long an idle compute thread waits to fill its first batch (0: start at once; later requests join the running batch at its next step)");
-ABSL_FLAG(int, max_queue_size, 256, "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
-ABSL_FLAG(int64_t, max_queue_work, 800000,
+ABSL_FLAG(std::string, metrics_address, Defaults().metrics_address,
+          "Prometheus /metrics HTTP address; empty to disable");
+ABSL_FLAG(int, max_batch_rows, Defaults().scheduler.max_batch_rows,
+          "sample rows per batched diffusion step (per compute thread)");
+ABSL_FLAG(double, max_queue_delay_ms, Defaults().scheduler.max_queue_delay_ms,
+          "how long an idle compute thread waits to fill its first batch (0: start at once; later requests join the "
+          "running batch at its next step)");
+ABSL_FLAG(int, max_queue_size, Defaults().scheduler.max_queue_size,
+          "requests waiting to start; beyond it calls get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int64_t, max_queue_work, Defaults().scheduler.max_queue_work,
           "work waiting to start, in row-steps (sample rows x sampler iterations); beyond it calls get RESOURCE_EXHAUSTED");
-ABSL_FLAG(int, max_request_rows, 2000, "most sample rows (targets x samples_per_target) in one request");
-ABSL_FLAG(bool, reject_late, true,
+ABSL_FLAG(int, max_request_rows, Defaults().scheduler.max_request_rows,
+          "most sample rows (targets x samples_per_target) in one request");
+ABSL_FLAG(bool, reject_late, Defaults().scheduler.reject_late,
           "refuse (DEADLINE_EXCEEDED) at admission a call whose estimated completion is past its deadline");
-ABSL_FLAG(double, admission_margin, 0,
+ABSL_FLAG(double, admission_margin, Defaults().scheduler.admission_margin,
           "factor admission enlarges its time estimates by; 0: measured from how long admitted calls really took");
-ABSL_FLAG(int, compute_threads, 0,
+ABSL_FLAG(int, compute_threads, Defaults().compute_threads,
           "compute threads, each with its own batch; 0: from the CPUs this process may use (affinity and cgroup quota)");
-ABSL_FLAG(int, step_threads, 0,
+ABSL_FLAG(int, step_threads, Defaults().step_threads,
           "threads splitting each batch's diffusion steps (lower latency); 0: every usable CPU, up to 8 per batch");
-ABSL_FLAG(bool, prefetch_contexts, true,
+ABSL_FLAG(bool, prefetch_contexts, Defaults().scheduler.prefetch_contexts,
           "encode queued requests on their own thread while the batches step (off: on the compute thread at start)");
-ABSL_FLAG(int, compute_nice, 0,
+ABSL_FLAG(int, compute_nice, Defaults().scheduler.compute_nice,
           "added to the nice value of the compute, step and encoding threads (0-19), so that the gRPC threads "
           "preempt them: refusals and health checks answered at once on a machine busy stepping");
-ABSL_FLAG(std::string, compute_policy, "normal",
+ABSL_FLAG(std::string, compute_policy, Defaults().scheduler.compute_idle_policy ? "idle" : "normal",
           "normal or idle: idle runs the compute, step and encoding threads under SCHED_IDLE, so that a gRPC thread "
           "that wakes takes the core at once (refusals answered without waiting out a compute thread's time slice); "
           "they then also yield to every other normal thread of their cgroup");
@@ -45,35 +59,37 @@ ABSL_FLAG(int, rpc_slice_us, 100,
           "time slice (microseconds, 100-100000; 0: the kernel's) the gRPC and metrics threads ask the kernel for; "
           "the compute, step and encoding threads keep the default, so a gRPC thread that wakes preempts them at once "
           "(Linux 6.12+; ignored by older kernels)");
-ABSL_FLAG(int, max_samples, 100, "largest samples_per_target a request may ask for");
-ABSL_FLAG(int, max_agents, 256, "most agents in one request");
-ABSL_FLAG(int, max_message_bytes, 4 << 20, "largest request message");
-ABSL_FLAG(double, drain_seconds, 10.0, "on SIGTERM/SIGINT, how long running requests may finish");
-ABSL_FLAG(double, lame_duck_seconds, 5.0,
+ABSL_FLAG(int, max_samples, Defaults().limits.max_samples, "largest samples_per_target a request may ask for");
+ABSL_FLAG(int, max_agents, Defaults().limits.max_agents, "most agents in one request");
+ABSL_FLAG(int, max_message_bytes, Defaults().max_message_bytes, "largest request message");
+ABSL_FLAG(double, drain_seconds, Defaults().drain_seconds, "on SIGTERM/SIGINT, how long running requests may finish");
+ABSL_FLAG(double, lame_duck_seconds, Defaults().lame_duck_seconds,
           "on SIGTERM/SIGINT, how long health says NOT_SERVING while calls are still served (so load balancers move "
           "traffic away) before GOAWAY and the drain; a second signal cuts it short; 0: refuse new calls at once");
 ABSL_FLAG(std::string, log_level, "info", "trace, debug, info, warn, error, critical, off");
-ABSL_FLAG(std::string, ssl_cert, "", "PEM server certificate (chain): serve gRPC over TLS (with --ssl_key)");
-ABSL_FLAG(std::string, ssl_key, "", "PEM private key of --ssl_cert");
-ABSL_FLAG(std::string, ssl_client_ca, "",
+ABSL_FLAG(std::string, ssl_cert, Defaults().tls.cert_file,
+          "PEM server certificate (chain): serve gRPC over TLS (with --ssl_key)");
+ABSL_FLAG(std::string, ssl_key, Defaults().tls.key_file, "PEM private key of --ssl_cert");
+ABSL_FLAG(std::string, ssl_client_ca, Defaults().tls.client_ca_file,
           "PEM CA bundle: mutual TLS, every client must present a certificate this CA signed");
-// bf16 by default: measured within the seed-to-seed spread of fp32 and faster (docs/precision.md).
-ABSL_FLAG(equidiff::Precision, precision, equidiff::Precision::kBf16,
+ABSL_FLAG(equidiff::Precision, precision, Defaults().precision,
           "fp32, bf16 or int8: the denoiser's products (bf16 needs AVX512-BF16, else fp32 with a warning; "
           "int8 also AVX512-VNNI, else bf16)");
 // The HTTP/JSON API and request logs (docs/http-api.md).
-ABSL_FLAG(std::string, http_address, "",
+ABSL_FLAG(std::string, http_address, Defaults().http_address,
           "HTTP/JSON API listen address (POST /v1/predict, /v1/predict:stream, GET /v1/model, /healthz, the web page); "
           "TLS as gRPC with --ssl_cert/--ssl_key/--ssl_client_ca; empty: off");
-ABSL_FLAG(int, http_threads, 16, "HTTP/JSON connections served at once (each call holds one for its duration)");
-ABSL_FLAG(int, http_timeout_seconds, 10, "read and write timeout of each HTTP/JSON connection");
-ABSL_FLAG(std::string, web_dir, EQUIDIFF_DEFAULT_WEB_DIR,
+ABSL_FLAG(int, http_threads, Defaults().http_threads,
+          "HTTP/JSON connections served at once (each call holds one for its duration)");
+ABSL_FLAG(int, http_timeout_seconds, Defaults().http_timeout_seconds,
+          "read and write timeout of each HTTP/JSON connection");
+ABSL_FLAG(std::string, web_dir, Defaults().web_dir,
           "folder served at GET / (index.html) and GET /web/... on --http_address; empty: none");
-ABSL_FLAG(bool, enable_admin_rpc, false,
+ABSL_FLAG(bool, enable_admin_rpc, Defaults().enable_admin_rpc,
           "serve equidiff.v1.Admin (ReloadWeights: load, validate and switch to a weights file on this machine) on "
           "the gRPC port, with its TLS; for operators only: enable it behind mutual TLS or on a port only they reach. "
           "SIGHUP reloads --weights either way");
-ABSL_FLAG(std::string, request_log, "",
+ABSL_FLAG(std::string, request_log, Defaults().request_log,
           "one JSON line per call (gRPC and HTTP) to stderr or to this file (appended), written off the serving "
           "threads (dropped and counted in equidiff_request_log_dropped_total when it cannot keep up); empty: off");
 
@@ -121,23 +137,6 @@ void RaiseDescriptorLimit() {
     r.rlim_cur = r.rlim_max;
     setrlimit(RLIMIT_NOFILE, &r);
   }
-}
-
-// Threads from the flags, or where they are 0 from the CPUs this process may use.
-bool SetThreads(equidiff::server::SchedulerOptions* s) {
-  const auto budget = equidiff::server::ReadCpuBudget();
-  const auto split = equidiff::server::DefaultThreadSplit(budget.usable);
-  const int compute = absl::GetFlag(FLAGS_compute_threads), step = absl::GetFlag(FLAGS_step_threads);
-  if (compute < 0 || step < 0) {
-    std::fprintf(stderr, "--compute_threads %d --step_threads %d: expected 0 (automatic) or a positive count\n",
-                 compute, step);
-    return false;
-  }
-  s->compute_threads = compute > 0 ? compute : split.compute_threads;
-  s->step_threads = step > 0 ? step : split.step_threads;
-  spdlog::info("{}: --compute_threads {}{} x --step_threads {}{}", equidiff::server::Describe(budget),
-               s->compute_threads, compute > 0 ? "" : " (auto)", s->step_threads, step > 0 ? "" : " (auto)");
-  return true;
 }
 
 }  // namespace
@@ -188,7 +187,8 @@ int main(int argc, char** argv) {
     return 2;
   }
   o.scheduler.compute_idle_policy = policy == "idle";
-  if (!SetThreads(&o.scheduler)) return 2;
+  o.compute_threads = absl::GetFlag(FLAGS_compute_threads);
+  o.step_threads = absl::GetFlag(FLAGS_step_threads);
   o.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   o.limits.max_agents = absl::GetFlag(FLAGS_max_agents);
   o.max_message_bytes = absl::GetFlag(FLAGS_max_message_bytes);
@@ -205,7 +205,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
-  const double lame_duck_s = absl::GetFlag(FLAGS_lame_duck_seconds), drain_s = absl::GetFlag(FLAGS_drain_seconds);
+  o.lame_duck_seconds = absl::GetFlag(FLAGS_lame_duck_seconds);
+  o.drain_seconds = absl::GetFlag(FLAGS_drain_seconds);
+  const double lame_duck_s = o.lame_duck_seconds, drain_s = o.drain_seconds;
   if (!(lame_duck_s >= 0) || !(drain_s >= 0)) {
     std::fprintf(stderr, "--lame_duck_seconds %g --drain_seconds %g: expected 0 or more\n", lame_duck_s, drain_s);
     return 2;
