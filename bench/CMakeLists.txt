@@ -6,3 +6,6 @@ add_executable(gemm_bench gemm_bench.cc)
 target_link_libraries(gemm_bench PRIVATE equidiff_model)
 add_executable(step_profile step_profile.cc)
 target_link_libraries(step_profile PRIVATE equidiff_model)
+# Replies built on the compute thread against the completion thread (docs/benchmarks.md).
+add_executable(completion_bench completion_bench.cc)
+target_link_libraries(completion_bench PRIVATE equidiff_api)

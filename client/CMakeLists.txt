@@ -2,7 +2,9 @@
 add_library(equidiff_client_lib src/scene_json.cc src/svg_plot.cc src/load_test.cc src/channel.cc src/sampler_flag.cc
             src/svg_chart.cc src/html_report.cc src/tls_credentials.cc src/request_limits.cc)
 target_include_directories(equidiff_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(equidiff_client_lib PUBLIC equidiff_model equidiff_proto gRPC::grpc++ nlohmann_json::nlohmann_json
+# Of the model only the statistics (equidiff_stats: Percentile for the load report) and the
+# header-only Point and Scene; the engine is not linked (tests/server_layout_test.py checks).
+target_link_libraries(equidiff_client_lib PUBLIC equidiff_stats equidiff_proto gRPC::grpc++ nlohmann_json::nlohmann_json
                       absl::strings absl::str_format)
 target_compile_options(equidiff_client_lib PRIVATE -Wall -Wextra)
 

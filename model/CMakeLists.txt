@@ -6,6 +6,14 @@ find_package(Threads REQUIRED)
 target_link_libraries(equidiff_worker_pool PUBLIC Threads::Threads)
 target_compile_options(equidiff_worker_pool PRIVATE -Wall -Wextra)
 
+# The statistics of sampled trajectories (stats.h: mean, covariance, ellipses, percentiles) and
+# the plain types they use (Point, Scene: header-only): what the client needs of the model, so
+# the client library links this alone, not the engine.
+add_library(equidiff_stats src/stats.cc)
+target_include_directories(equidiff_stats PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(equidiff_stats PUBLIC absl::status absl::statusor)
+target_compile_options(equidiff_stats PRIVATE -Wall -Wextra)
+
 # The model library: pure math and file loading, no gRPC; it starts no threads of its own
 # (a DiffusionBatch with step_threads > 1 uses equidiff_worker_pool's).
 add_library(equidiff_model
@@ -30,7 +38,6 @@ add_library(equidiff_model
   src/noise_frame.cc
   src/diffusion_batch.cc
   src/engine.cc
-  src/stats.cc
   src/calibration.cc
   src/blas_threads.cc
   src/file_sha256.cc
@@ -41,7 +48,7 @@ target_include_directories(equidiff_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 # kernel of gemm.h, so a result does not depend on what else is in the product.
 target_compile_definitions(equidiff_model PUBLIC EIGEN_USE_BLAS)
 target_link_libraries(equidiff_model
-  PUBLIC equidiff_worker_pool Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
+  PUBLIC equidiff_worker_pool equidiff_stats Eigen3::Eigen absl::status absl::statusor absl::strings ${BLAS_LIBRARIES}
   PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto spdlog::spdlog)
 target_compile_options(equidiff_model PRIVATE -Wall -Wextra)
 # The vector-neuron kernels take square roots of sums that are never negative (>= eps^2): without

@@ -177,25 +177,67 @@ bool EncodedWithin(Work& w, std::chrono::milliseconds wait) {
   }
 }
 
+// A reply is built on the completion thread, not the compute thread: while A's on_done is held
+// (as a slow reply build would hold it), the compute thread steps B to its end (its samples are
+// counted on the compute thread when it finishes), and the replies then arrive in order.
+TEST_F(SchedulerTest, ComputeThreadKeepsSteppingWhileAReplyIsBuilt) {
+  SchedulerOptions o;
+  o.max_queue_delay_ms = 0;
+  std::atomic<int> steps{0};
+  std::atomic<std::thread::id> compute{};
+  o.after_step = [&](int) {
+    compute = std::this_thread::get_id();
+    ++steps;
+  };
+  auto scheduler = Make(o);
+  auto a = WorkFor(gen_, 2, {SamplerKind::kDdim, 5});
+  auto b = WorkFor(gen_, 3, {SamplerKind::kDdim, 5});
+  std::promise<std::thread::id> a_entered;
+  std::promise<void> release_a;
+  std::shared_future<void> released = release_a.get_future().share();
+  a->on_done = [&](const absl::Status& s, Work&) {
+    EXPECT_TRUE(s.ok()) << s;
+    a_entered.set_value(std::this_thread::get_id());
+    released.wait();
+  };
+  auto done_b = Watch(*b);
+  ASSERT_TRUE(scheduler->Submit(a).ok());
+  const std::thread::id completion = a_entered.get_future().get();
+  const int steps_before_b = steps;
+  ASSERT_TRUE(scheduler->Submit(b).ok());
+  bool b_computed = false;  // B's 3 samples counted while A's reply is still held
+  for (int i = 0; i < 5000 && !b_computed; ++i) {
+    b_computed = metrics_.Render().find("equidiff_samples_total 5\n") != std::string::npos;
+    if (!b_computed) std::this_thread::sleep_for(1ms);
+  }
+  EXPECT_TRUE(b_computed) << "the compute thread did not finish B while A's reply was held";
+  EXPECT_GE(steps - steps_before_b, 5);
+  EXPECT_NE(completion, compute.load());
+  EXPECT_EQ(done_b.wait_for(0ms), std::future_status::timeout) << "B's reply came before A's";
+  release_a.set_value();
+  EXPECT_TRUE(done_b.get().ok());
+}
+
 // Request B waits in the queue while A (a stream filling the whole batch) runs. With prefetch
-// on, B is encoded during A's diffusion, off the compute thread, which A's snapshot callback
-// (on the compute thread) observes; with it off, B is encoded only when it starts. Both give
-// the same samples, bit for bit.
+// on, B is encoded during A's diffusion, off the compute thread, which a hook after A's first
+// step (on the compute thread, which it holds) observes; with it off, B is encoded only when it
+// starts. Both give the same samples, bit for bit.
 TEST_F(SchedulerTest, QueuedRequestIsEncodedWhileTheBatchStepsWithTheSameResults) {
   const Scene scene_a = testing::RandomScene(gen_, 3), scene_b = testing::RandomScene(gen_, 6);
   auto run = [&](bool prefetch, bool* b_encoded_while_a_ran) {
+    auto a = WorkFor(scene_a, 4, {SamplerKind::kDdim, 10});
+    auto b = WorkFor(scene_b, 4, {SamplerKind::kDdim, 10});
+    a->request.snapshot_every = 1;
+    a->on_snapshot = [](const Work&, int, int, const Work::States&) {};
+    *b_encoded_while_a_ran = false;
     SchedulerOptions o;
     o.max_batch_rows = 4;
     o.max_queue_delay_ms = 0;
     o.prefetch_contexts = prefetch;
-    auto scheduler = Make(o);
-    auto a = WorkFor(scene_a, 4, {SamplerKind::kDdim, 10});
-    auto b = WorkFor(scene_b, 4, {SamplerKind::kDdim, 10});
-    a->request.snapshot_every = 1;
-    *b_encoded_while_a_ran = false;
-    a->on_snapshot = [&, b](const Work&, int iteration, int, const Work::States&) {
-      if (iteration == 1) *b_encoded_while_a_ran = EncodedWithin(*b, prefetch ? 5000ms : 200ms);
+    o.after_step = [&, b, steps = 0](int) mutable {
+      if (++steps == 1) *b_encoded_while_a_ran = EncodedWithin(*b, prefetch ? 5000ms : 200ms);
     };
+    auto scheduler = Make(o);
     auto done_a = Watch(*a), done_b = Watch(*b);
     EXPECT_TRUE(scheduler->Submit(a).ok());
     EXPECT_TRUE(scheduler->Submit(b).ok());

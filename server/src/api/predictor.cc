@@ -35,6 +35,9 @@ absl::StatusOr<std::shared_ptr<Work>> Predictor::Prepare(const v1::PredictReques
 absl::Status Predictor::Submit(const std::shared_ptr<Work>& work, Callbacks cb) const {
   const double dt = work->engine->config().dt;
   if (cb.on_snapshot) {
+    // Asked twice: before the compute thread copies the states, and again when the snapshot is
+    // to be pushed, since the reader may have fallen further behind while it waited.
+    work->wants_snapshot = cb.wants_snapshot;
     work->on_snapshot = [wants = std::move(cb.wants_snapshot), push = std::move(cb.on_snapshot)](
                             const Work& w, int iteration, int next_k, const Work::States& states) {
       if (wants && !wants()) return;
@@ -52,6 +55,7 @@ absl::Status Predictor::Submit(const std::shared_ptr<Work>& work, Callbacks cb) 
   if (auto s = scheduler_->Submit(work); !s.ok()) {
     work->on_done = nullptr;
     work->on_snapshot = nullptr;
+    work->wants_snapshot = nullptr;
     return s;
   }
   return absl::OkStatus();

@@ -13,13 +13,15 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 }  // namespace
 
 BatchRunner::BatchRunner(const Engine* engine, int index, int max_rows, int step_threads, Metrics* metrics,
-                         const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step)
+                         const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, SnapshotFn snapshot,
+                         StepHook after_step)
     : engine_(engine),
       metrics_(metrics),
       clock_(clock),
       index_(index),
       admission_(admission),
       finish_(std::move(finish)),
+      snapshot_(std::move(snapshot)),
       after_step_(std::move(after_step)),
       max_rows_(max_rows),
       step_threads_(step_threads) {}
@@ -153,19 +155,29 @@ void BatchRunner::Harvest() {
   });
 }
 
-// The current state of every running row of the request, read as trajectories.
-void BatchRunner::SendSnapshot(Work& w) {
+// The current state of every running row of the request, copied as trajectories and handed
+// over for delivery; skipped while the client is not reading or too many copies wait.
+void BatchRunner::SendSnapshot(const std::shared_ptr<Work>& work) {
+  Work& w = *work;
   const int iteration = batch_->iteration(w.slots[0]);
   if (iteration % w.request.snapshot_every != 0) return;
+  if (w.wants_snapshot && !w.wants_snapshot()) return;
   Work::States states(w.request.targets.size());
+  int64_t bytes = 0;
   for (int r = 0; r < w.total_rows(); ++r) {
     if (w.slots[r] < 0) continue;
     std::vector<Point> traj;
     batch_->Trajectory(w.slots[r], traj);
+    bytes += static_cast<int64_t>(traj.size() * sizeof(Point));
     states[r / w.request.samples].push_back(std::move(traj));
   }
+  if (w.snapshot_bytes_queued.load() + bytes > Work::kMaxQueuedSnapshotBytes) {
+    metrics_->StreamSnapshotDropped();
+    return;
+  }
   const int next_k = iteration < w.schedule.iterations() ? w.schedule.timesteps[iteration] : -1;
-  w.on_snapshot(w, iteration, next_k, states);
+  w.snapshot_bytes_queued.fetch_add(bytes);
+  snapshot_(work, iteration, next_k, bytes, std::move(states));
 }
 
 void BatchRunner::Retire() {
@@ -182,7 +194,7 @@ void BatchRunner::Retire() {
       end = absl::CancelledError(w.next_row == 0 ? "cancelled by the client while queued for batch rows"
                                                  : "cancelled by the client during diffusion");
     } else if (w.on_snapshot && w.slots[0] >= 0) {
-      SendSnapshot(w);
+      SendSnapshot(*it);
     }
     if (end) {
       Finish(w, *end);

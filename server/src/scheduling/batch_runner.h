@@ -30,15 +30,19 @@ namespace equidiff::server {
 
 class BatchRunner {
  public:
-  // `finish` reports a request's end (after its rows have left the batch).
+  // `finish` reports a request's end (after its rows have left the batch); `snapshot` hands a
+  // stream's states copied at `iteration` over for delivery (off this thread: scheduler.cc).
   using FinishFn = std::function<void(Work&, const absl::Status&)>;
+  using SnapshotFn =
+      std::function<void(std::shared_ptr<Work>, int iteration, int next_k, int64_t bytes, Work::States&&)>;
   // `after_step` (may be empty) runs right after each diffusion step.
   using StepHook = std::function<void(int rows)>;
   // Reports every step and its state to `admission` (shared by every runner), which also
   // judges each request again when it leaves the queue.
   // `engine` runs requests without an engine of their own (nullptr: every request has one).
   BatchRunner(const Engine* engine, int index, int max_rows, int step_threads, Metrics* metrics,
-              const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, StepHook after_step = {});
+              const TimeSource& clock, AdmissionPolicy* admission, FinishFn finish, SnapshotFn snapshot,
+              StepHook after_step = {});
 
   bool idle() const { return active_.empty(); }
   int rows() const { return batch_ ? batch_->active() : 0; }
@@ -72,7 +76,7 @@ class BatchRunner {
   void Finish(Work& work, const absl::Status& status);
   void AddRow(Work& work);  // its next waiting row
   void Harvest();
-  void SendSnapshot(Work& work);
+  void SendSnapshot(const std::shared_ptr<Work>& work);
   void Retire();
   void ReportState();  // equidiff_active_rows and admission
   void ReportToAdmission();
@@ -88,6 +92,7 @@ class BatchRunner {
   const int index_;  // of this compute thread
   AdmissionPolicy* admission_;
   FinishFn finish_;
+  SnapshotFn snapshot_;
   StepHook after_step_;
   const int max_rows_, step_threads_;
   const Engine* batch_engine_ = nullptr;            // what batch_ was built for

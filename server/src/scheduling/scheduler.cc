@@ -38,6 +38,7 @@ Scheduler::~Scheduler() {
   work_cv_.SignalAll();
   prefetch_cv_.SignalAll();
   for (auto& t : threads_) t.join();
+  completions_.Stop();  // the compute threads' last completions (aborted calls) run before we go
 }
 
 void Scheduler::LowerPriority(const char* thread) const {
@@ -120,9 +121,25 @@ void Scheduler::Finish(Work& work, const absl::Status& status) {
     admission_.ObserveCall(work.projected_s > 0 ? work.projected_s : took_s, work.estimate_s);
     metrics_->SetAdmissionMargin(admission_.margin());
   }
-  if (work.on_done) work.on_done(status, work);
-  absl::MutexLock l(&mu_);
-  if (--in_flight_ == 0) idle_cv_.SignalAll();
+  // The call counts as in flight until its reply is delivered, so Drain waits for that too.
+  Run([this, keep = work.shared_from_this(), status] {
+    if (keep->on_done) keep->on_done(status, *keep);
+    absl::MutexLock l(&mu_);
+    if (--in_flight_ == 0) idle_cv_.SignalAll();
+  });
+}
+
+void Scheduler::Deliver(std::shared_ptr<Work> work, int iteration, int next_k, int64_t bytes,
+                        Work::States&& states) {
+  Run([work = std::move(work), iteration, next_k, bytes, states = std::move(states)] {
+    work->on_snapshot(*work, iteration, next_k, states);
+    work->snapshot_bytes_queued.fetch_sub(bytes);
+  });
+}
+
+void Scheduler::Run(std::function<void()> completion) {
+  if (options_.complete_on_compute_thread) completion();
+  else completions_.Post(std::move(completion));
 }
 
 // An idle thread sleeps until a request arrives, then gives concurrent requests a moment
@@ -156,7 +173,12 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
 void Scheduler::Loop(int thread_index) {
   LowerPriority("compute");  // before the runner starts its step threads, which inherit it
   BatchRunner runner(engine_, thread_index, options_.max_batch_rows, options_.step_threads, metrics_, clock_,
-                     &admission_, [this](Work& w, const absl::Status& s) { Finish(w, s); }, options_.after_step);
+                     &admission_, [this](Work& w, const absl::Status& s) { Finish(w, s); },
+                     [this](std::shared_ptr<Work> w, int iteration, int next_k, int64_t bytes,
+                            Work::States&& states) {
+                       Deliver(std::move(w), iteration, next_k, bytes, std::move(states));
+                     },
+                     options_.after_step);
   while (true) {
     Intake in = TakeRequests(runner);
     if (in.stopping) {

@@ -16,6 +16,7 @@
 #include "absl/synchronization/mutex.h"
 #include "scheduling/admission_policy.h"
 #include "scheduling/batch_runner.h"
+#include "scheduling/completion_executor.h"
 #include "equidiff/engine.h"
 #include "ops/metrics.h"
 #include "scheduling/request_queue.h"
@@ -52,6 +53,9 @@ struct SchedulerOptions {
   // Runs on the compute thread right after each diffusion step, with the step's rows. Tests
   // on a ManualClock advance it here by a simulated step time.
   std::function<void(int rows)> after_step;
+  // Build and deliver replies and snapshots on the compute thread itself, as before the
+  // completion thread: only bench/completion_bench's baseline sets it.
+  bool complete_on_compute_thread = false;
 };
 
 class Scheduler {
@@ -88,6 +92,8 @@ class Scheduler {
   Intake TakeRequests(const BatchRunner& runner);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
+  void Deliver(std::shared_ptr<Work> work, int iteration, int next_k, int64_t bytes, Work::States&& states);
+  void Run(std::function<void()> completion);  // on the completion thread (or inline: options)
   const Engine* EngineOf(const Work& w) const { return w.engine ? w.engine.get() : engine_; }
 
   const Engine* const engine_;  // for works without one; nullptr: none
@@ -104,6 +110,8 @@ class Scheduler {
   bool accepting_ ABSL_GUARDED_BY(mu_) = true;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> threads_;  // compute threads, then the prefetch thread
+  // Replies and snapshots are built and delivered here, off the compute threads.
+  CompletionExecutor completions_;
 };
 
 }  // namespace equidiff::server

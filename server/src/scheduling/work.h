@@ -20,7 +20,7 @@
 
 namespace equidiff::server {
 
-struct Work {
+struct Work : std::enable_shared_from_this<Work> {
   PreparedRequest request;
   // The weights this call runs on, pinned when it was prepared (model_slot.h): a reload never
   // changes them under a running call. nullptr: the scheduler's own engine (tests).
@@ -35,11 +35,20 @@ struct Work {
   double estimate_s = 0;
   double projected_s = 0;
 
-  // Called on a scheduler thread. on_snapshot (optional) after every request.snapshot_every
-  // iterations; on_done exactly once, with OK and `samples` filled, or the error.
+  // Called on the scheduler's completion thread (completion_executor.h), never on a compute
+  // thread: on_snapshot (optional) after every request.snapshot_every iterations, with the
+  // states copied at that iteration; on_done exactly once, after the last snapshot, with OK and
+  // `samples` filled, or the error. wants_snapshot (optional) is asked on the compute thread
+  // before a snapshot is copied, so it must be cheap: false skips this one (a slow reader).
   using States = std::vector<std::vector<std::vector<Point>>>;  // [target][sample][step]
   std::function<void(const Work&, int iteration, int next_k, const States& states)> on_snapshot;
+  std::function<bool()> wants_snapshot;
   std::function<void(const absl::Status&, Work&)> on_done;
+  // Bytes of snapshot states copied and not yet delivered: past kMaxQueuedSnapshotBytes (the
+  // same bound as a stream's unsent bytes, api/service.cc) more are skipped, so a stream cannot
+  // pile copies up behind a busy completion thread.
+  static constexpr int64_t kMaxQueuedSnapshotBytes = 4 << 20;
+  std::atomic<int64_t> snapshot_bytes_queued{0};
 
   // Filled by the scheduler.
   Schedule schedule;  // at Submit
