@@ -6,10 +6,11 @@ find_package(Threads REQUIRED)
 target_link_libraries(equidiff_worker_pool PUBLIC Threads::Threads)
 target_compile_options(equidiff_worker_pool PRIVATE -Wall -Wextra)
 
-# The statistics of sampled trajectories (stats.h: mean, covariance, ellipses, percentiles) and
+# The statistics of sampled trajectories (stats.h: mean, covariance, ellipses, percentiles), the
+# track headings every frame is built from (track_heading.h), and
 # the plain types they use (Point, Scene: header-only): what the client needs of the model, so
 # the client library links this alone, not the engine.
-add_library(equidiff_stats src/stats.cc)
+add_library(equidiff_stats src/stats.cc src/track_heading.cc)
 target_include_directories(equidiff_stats PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(equidiff_stats PUBLIC absl::status absl::statusor)
 target_compile_options(equidiff_stats PRIVATE -Wall -Wextra)

@@ -9,6 +9,7 @@
 
 #include "equidiff/eval/metrics.h"
 #include "equidiff/stats.h"
+#include "equidiff/track_heading.h"
 
 namespace equidiff::eval {
 namespace {
@@ -84,19 +85,8 @@ double StandingStillShare(const std::vector<SceneErrors>& s) {
 Point Heading(const std::vector<Point>& h) { return MovingHeading(h).value_or(Point{0, 1}); }
 
 std::optional<Point> MovingHeading(const std::vector<Point>& h) {
-  const size_t n = h.size();
-  auto unit = [](double dx, double dy, Point* u) {
-    const double len = std::hypot(dx, dy);
-    if (len < 1e-9) return false;
-    *u = {dx / len, dy / len};
-    return true;
-  };
-  Point u{0, 1};
-  if (n >= 6 && std::hypot(h[n - 1].x - h[n - 6].x, h[n - 1].y - h[n - 6].y) >= 0.5 &&
-      unit(h[n - 1].x - h[n - 6].x, h[n - 1].y - h[n - 6].y, &u))
-    return u;
-  if (n >= 2 && unit(h[n - 1].x - h[n - 2].x, h[n - 1].y - h[n - 2].y, &u)) return u;
-  return std::nullopt;
+  if (auto u = DisplacementHeading(h, kPointsPerSecond, kCalibrationMovingMetres)) return u;
+  return DisplacementHeading(h, 1, 1e-9);
 }
 
 SceneErrors MakeSceneErrors(int32_t vehicle, const std::vector<Point>& history,

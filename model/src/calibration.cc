@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "equidiff/scene.h"
+#include "equidiff/track_heading.h"
 #include "nlohmann/json.hpp"
 
 namespace equidiff {
@@ -26,17 +27,7 @@ std::pair<double, double> Calibration::ScalesAt(double t) const {
 }
 
 Point CalibrationHeading(const std::vector<Point>& h) {
-  const size_t n = h.size();
-  if (n >= 6) {
-    const double dx = h[n - 1].x - h[n - 6].x, dy = h[n - 1].y - h[n - 6].y, len = std::hypot(dx, dy);
-    if (len >= 0.5) return {dx / len, dy / len};
-  }
-  for (size_t back : {size_t{1}, n - 1}) {  // its last displacement, then its whole history
-    if (n < 2 || back < 1) break;
-    const double dx = h[n - 1].x - h[n - 1 - back].x, dy = h[n - 1].y - h[n - 1 - back].y, len = std::hypot(dx, dy);
-    if (len >= 1e-9) return {dx / len, dy / len};
-  }
-  return {0, 0};  // it never moved: no heading, in any frame
+  return TravelHeading(h).value_or(Point{0, 0});  // it never moved: no heading, in any frame
 }
 
 absl::StatusOr<Calibration> ParseCalibration(const std::string& text) {

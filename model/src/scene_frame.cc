@@ -2,12 +2,10 @@
 
 #include <cmath>
 
-#include "equidiff/noise_frame.h"
+#include "equidiff/track_heading.h"
 
 namespace equidiff {
 namespace {
-
-constexpr int kOneSecond = 5;  // points at 5 Hz, as TargetNoiseFrame
 
 // Local coordinates are rounded to this grid (0.1 mm, below NGSIM's 1/1000 ft): the same traffic
 // given in two frames differs by ~1e-9 m after the change of frame, and the grid makes both give
@@ -18,17 +16,9 @@ double OnGrid(double v) { return std::round(v / kGridMetres) * kGridMetres; }
 
 }  // namespace
 
-// The direction of a track's displacement over its last `back` points, if it is at least
-// kStillMetres long.
-bool Heading(const std::vector<Point>& h, int back, double* cos, double* sin) {
-  const int n = static_cast<int>(h.size());
-  if (back < 1 || n <= back) return false;
-  const double dx = h[n - 1].x - h[n - 1 - back].x, dy = h[n - 1].y - h[n - 1 - back].y;
-  const double len = std::hypot(dx, dy);
-  if (len < kStillMetres) return false;
-  *cos = dx / len;
-  *sin = dy / len;
-  return true;
+// The direction a whole track moved in (first point to last), if it moved kStillMetres.
+std::optional<Point> WholeTrackHeading(const std::vector<Point>& h) {
+  return DisplacementHeading(h, static_cast<int>(h.size()) - 1, kStillMetres);
 }
 
 SceneFrame SceneFrame::Of(const Scene& scene) {
@@ -37,9 +27,14 @@ SceneFrame SceneFrame::Of(const Scene& scene) {
   const int n = static_cast<int>(h.size());
   if (n == 0) return f;
   f.origin = h.back();
-  // As TargetNoiseFrame, then over its whole history.
-  for (int back : {kOneSecond, 1, n - 1})
-    if (Heading(h, back, &f.cos, &f.sin)) return f;
+  // As TargetNoiseFrame (RecentHeading), then over its whole history.
+  std::optional<Point> u = RecentHeading(h);
+  if (!u) u = WholeTrackHeading(h);
+  if (u) {
+    f.cos = u->x;
+    f.sin = u->y;
+    return f;
+  }
   // A target that has not moved: the direction the nearest neighbour that moved travelled in
   // (on a road, the traffic's), else the direction to the nearest neighbour. Only a lone target
   // that never moved is left in the caller's axes.
@@ -48,13 +43,17 @@ SceneFrame SceneFrame::Of(const Scene& scene) {
   for (const auto& nb : scene.neighbours) {
     if (nb.empty()) continue;
     const double d = std::hypot(nb.back().x - f.origin.x, nb.back().y - f.origin.y);
-    double c, s;
-    if (Heading(nb, static_cast<int>(nb.size()) - 1, &c, &s) && (!nearest || d < nearest_d)) {
+    if (WholeTrackHeading(nb) && (!nearest || d < nearest_d)) {
       nearest = &nb;
       nearest_d = d;
     }
   }
-  if (nearest && Heading(*nearest, static_cast<int>(nearest->size()) - 1, &f.cos, &f.sin)) return f;
+  if (nearest) {
+    const Point v = *WholeTrackHeading(*nearest);
+    f.cos = v.x;
+    f.sin = v.y;
+    return f;
+  }
   for (const auto& nb : scene.neighbours) {
     if (nb.empty()) continue;
     const double dx = nb.back().x - f.origin.x, dy = nb.back().y - f.origin.y, d = std::hypot(dx, dy);

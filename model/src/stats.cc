@@ -1,5 +1,7 @@
 #include "equidiff/stats.h"
 
+#include "equidiff/track_heading.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -34,8 +36,10 @@ double Percentile(std::vector<double>& v, double q) {
 }
 
 Point HeadingOf(const std::vector<Point>& h) {
-  if (h.size() < 2) return {1, 0};
-  return {h.back().x - h[h.size() - 2].x, h.back().y - h[h.size() - 2].y};
+  // The calibration's heading (TravelHeading), so that along and across mean the same in the
+  // reply's spreads as in the calibration that scaled them; the x axis for a target that never
+  // moved (as ComputeStepStats takes a zero heading).
+  return TravelHeading(h).value_or(Point{1, 0});
 }
 
 std::vector<StepStats> ComputeStepStats(const std::vector<std::vector<Point>>& samples, Point heading, double dt) {

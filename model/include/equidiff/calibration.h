@@ -27,10 +27,10 @@ struct Calibration {
   std::pair<double, double> ScalesAt(double t) const;
 };
 
-// The heading frame the calibration uses: the target's last 1 s displacement when it is at least
-// 0.5 m, else its last displacement, else its displacement over its whole history (as
-// eval::MovingHeading, with those fallbacks); (0, 0) for a target that never moved, which
-// ApplyCalibration then scales alike in every direction, so no map axis enters.
+// The heading frame the calibration uses: TravelHeading (track_heading.h: the last 1 s
+// displacement when at least 0.5 m, else the last displacement, else the whole history's);
+// (0, 0) for a target that never moved, which ApplyCalibration then scales alike in every
+// direction, so no map axis enters.
 Point CalibrationHeading(const std::vector<Point>& history);
 
 // Parses the metadata entry "calibration" (JSON: {"horizons_s": [...], "along": [...],

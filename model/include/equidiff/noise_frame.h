@@ -8,6 +8,7 @@
 
 #include "Eigen/Core"
 #include "equidiff/scene.h"
+#include "equidiff/track_heading.h"
 
 namespace equidiff {
 
@@ -16,13 +17,10 @@ enum class NoiseFrame {
   kWorld,          // the caller's axes (the PyTorch twin's convention; used by the parity test)
 };
 
-// Below this displacement a target counts as standing still for the heading.
-inline constexpr double kStillMetres = 0.05;
-
 // The rotation R (noise row vector z -> z R) from the target frame to the world: its rows are
-// the heading and its left normal. The heading is the target's displacement over the last
-// 1 s (5 points at 5 Hz); when that is under kStillMetres, its last displacement (0.2 s); when
-// that is too, the target stands still and R is the identity (the world frame).
+// the heading and its left normal. The heading is RecentHeading (track_heading.h): the target's
+// displacement over the last 1 s, else its last displacement (0.2 s); for a target standing
+// still over both, R is the identity (the world frame).
 Eigen::Matrix2f TargetNoiseFrame(const std::vector<Point>& history);
 
 }  // namespace equidiff

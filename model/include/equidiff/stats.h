@@ -45,7 +45,8 @@ double PredictiveEllipseScale2(size_t n, double coverage = 0.95);
 // it is the largest distance (inflated), which promises about n / (n + 1), not q. Sorts d.
 double PredictivePercentile(std::vector<double>& d, double q);
 
-// Heading of a target: its last displacement.
+// Heading of a target for the along/cross-track statistics: TravelHeading (track_heading.h), the
+// calibration's, unit length; the x axis for a target that never moved.
 Point HeadingOf(const std::vector<Point>& history);
 
 // The q-quantile (0..1) of v, interpolating linearly between order statistics like numpy's

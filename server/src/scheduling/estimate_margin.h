@@ -5,10 +5,12 @@
 // 1.25 that served on a quiet machine (a lower one was measured to cost expiries and gain no
 // goodput), and higher on a shared host where estimates run late. Ratios older than kMaxAge
 // are forgotten, so calls slowed by a pause or a stall move it for kMaxAge at most, whatever
-// follows. Thread-safe.
+// follows. Thread-safe. margin() is asked at every admission: it keeps its answer until a
+// ratio is observed or the oldest fresh one ages out, the only two events that change it.
 #pragma once
 
 #include <chrono>
+#include <optional>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -42,6 +44,12 @@ class EstimateMargin {
   mutable absl::Mutex mu_;
   std::vector<Ratio> ratios_ ABSL_GUARDED_BY(mu_);  // ring of the last kWindow
   size_t next_ ABSL_GUARDED_BY(mu_) = 0;
+  struct Cached {
+    double margin;
+    Clock::time_point valid_until;  // when the oldest ratio it counted ages out
+  };
+  mutable std::optional<Cached> cached_ ABSL_GUARDED_BY(mu_);
+  mutable std::vector<double> fresh_ ABSL_GUARDED_BY(mu_);  // scratch, so margin() does not allocate
 };
 
 }  // namespace equidiff::server
