@@ -40,18 +40,20 @@ SceneFrame SceneFrame::Of(const Scene& scene) {
   // that never moved is left in the caller's axes.
   const std::vector<Point>* nearest = nullptr;
   double nearest_d = 0;
+  Point nearest_heading{};
   for (const auto& nb : scene.neighbours) {
     if (nb.empty()) continue;
     const double d = std::hypot(nb.back().x - f.origin.x, nb.back().y - f.origin.y);
-    if (WholeTrackHeading(nb) && (!nearest || d < nearest_d)) {
+    if (nearest && d >= nearest_d) continue;
+    if (const std::optional<Point> v = WholeTrackHeading(nb)) {
       nearest = &nb;
       nearest_d = d;
+      nearest_heading = *v;
     }
   }
   if (nearest) {
-    const Point v = *WholeTrackHeading(*nearest);
-    f.cos = v.x;
-    f.sin = v.y;
+    f.cos = nearest_heading.x;
+    f.sin = nearest_heading.y;
     return f;
   }
   for (const auto& nb : scene.neighbours) {

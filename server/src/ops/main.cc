@@ -207,9 +207,9 @@ int main(int argc, char** argv) {
   if (!RequestRpcSlice(absl::GetFlag(FLAGS_rpc_slice_us))) return 2;
   o.lame_duck_seconds = absl::GetFlag(FLAGS_lame_duck_seconds);
   o.drain_seconds = absl::GetFlag(FLAGS_drain_seconds);
-  const double lame_duck_s = o.lame_duck_seconds, drain_s = o.drain_seconds;
-  if (!(lame_duck_s >= 0) || !(drain_s >= 0)) {
-    std::fprintf(stderr, "--lame_duck_seconds %g --drain_seconds %g: expected 0 or more\n", lame_duck_s, drain_s);
+  if (!(o.lame_duck_seconds >= 0) || !(o.drain_seconds >= 0)) {
+    std::fprintf(stderr, "--lame_duck_seconds %g --drain_seconds %g: expected 0 or more\n", o.lame_duck_seconds,
+                 o.drain_seconds);
     return 2;
   }
   auto server = equidiff::server::InferenceServer::Start(absl::GetFlag(FLAGS_weights), o);
@@ -229,8 +229,8 @@ int main(int argc, char** argv) {
   spdlog::info("received signal {}", sig);
   // Shutdown runs on its own thread (server/src/ops/lifecycle.h); here a second signal cuts the lame duck short.
   std::thread stopping([&] {
-    (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(drain_s * 1000)),
-                        std::chrono::milliseconds(static_cast<int64_t>(lame_duck_s * 1000)));
+    (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(o.drain_seconds * 1000)),
+                        std::chrono::milliseconds(static_cast<int64_t>(o.lame_duck_seconds * 1000)));
   });
   const timespec poll{0, 100'000'000};
   while (!(*server)->lifecycle().WaitUntilAtLeast(equidiff::server::Lifecycle::State::kDraining, std::chrono::milliseconds(0))) {
