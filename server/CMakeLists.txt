@@ -37,7 +37,7 @@ target_link_libraries(equidiff_api PUBLIC equidiff_scheduler equidiff_proto gRPC
 target_compile_options(equidiff_api PRIVATE -Wall -Wextra)
 
 add_library(equidiff_server_lib src/ops/inference_server.cc src/ops/cpu_budget.cc src/ops/http_endpoint.cc src/ops/lifecycle.cc
-  src/ops/http_api.cc src/ops/model_manager.cc src/ops/admin_service.cc)
+  src/ops/http_api.cc src/ops/model_manager.cc src/ops/admin_service.cc src/ops/signal_inbox.cc)
 target_link_libraries(equidiff_server_lib PUBLIC equidiff_api equidiff_transport PkgConfig::HTTPLIB OpenSSL::SSL)
 target_compile_options(equidiff_server_lib PRIVATE -Wall -Wextra)
 # ServerOptions' default web page folder (inference_server.h), the source tree's web/.

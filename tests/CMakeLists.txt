@@ -352,6 +352,10 @@ endif()
 add_executable(lifecycle_test lifecycle_test.cc)
 target_link_libraries(lifecycle_test PRIVATE equidiff_server_lib GTest::gtest_main)
 add_test(NAME lifecycle_test COMMAND lifecycle_test)
+# Signals reach main() whichever thread takes them (OpenBLAS's pool starts before main).
+add_executable(signal_inbox_test signal_inbox_test.cc)
+target_link_libraries(signal_inbox_test PRIVATE equidiff_server_lib GTest::gtest_main)
+add_test(NAME signal_inbox_test COMMAND signal_inbox_test)
 equidiff_server_process_test(lifecycle_process_test)
 target_link_libraries(lifecycle_process_test PRIVATE equidiff_client_lib equidiff_proto gRPC::grpc++ GTest::gtest_main)
 target_compile_definitions(lifecycle_process_test PRIVATE

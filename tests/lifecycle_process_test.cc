@@ -185,7 +185,7 @@ TEST(LifecycleProcessTest, NoLameDuckGoesStraightToDraining) {
   EXPECT_FALSE(r.Logged("LAME_DUCK")) << r.Output();
 }
 
-// A second signal cuts the lame duck short (Ctrl-C twice).
+// A second signal cuts the lame duck short (Ctrl-C twice), whenever in the lame duck it comes.
 TEST(LifecycleProcessTest, SecondSignalCutsTheLameDuckShort) {
   Replica r(0, {"--lame_duck_seconds=600"});
   ASSERT_GT(r.Port(), 0) << r.Output();
@@ -194,6 +194,37 @@ TEST(LifecycleProcessTest, SecondSignalCutsTheLameDuckShort) {
   r.Signal(SIGINT);
   EXPECT_EQ(r.WaitExit(30s), 0) << r.Output();
   EXPECT_TRUE(r.Logged("cut short by a second signal")) << r.Output();
+}
+
+// Times `text` appears in the replica's output so far.
+int CountLogged(const Replica& r, const std::string& text) {
+  const std::string out = r.Output();
+  int n = 0;
+  for (size_t at = out.find(text); at != std::string::npos; at = out.find(text, at + 1)) ++n;
+  return n;
+}
+
+// A signal that arrives while main() is busy (here: each SIGHUP is sent as soon as the log shows
+// the reload of the one before under way) is kept for main(), not handed to a thread that takes
+// its default action (server/src/ops/signal_inbox.h): that used to end the process with 128 + 1.
+TEST(LifecycleProcessTest, SignalsDuringAReloadNeverEndTheProcess) {
+  Replica r(0, {"--lame_duck_seconds=0"});
+  ASSERT_GT(r.Port(), 0) << r.Output();
+  r.Signal(SIGHUP);
+  constexpr int kDuringReloads = 3;
+  for (int k = 1; k <= kDuringReloads; ++k) {
+    const auto until = Clock::now() + 60s;
+    while (CountLogged(r, "reloading weights from") < k && r.WaitExit(0ms) == -1 && Clock::now() < until)
+      std::this_thread::sleep_for(1ms);  // polling the log: a reload takes tens of ms
+    ASSERT_EQ(r.WaitExit(0ms), -1) << "the server ended during reload " << k << ": " << r.Output();
+    r.Signal(SIGHUP);
+  }
+  ASSERT_TRUE(WaitFor([&] { return CountLogged(r, "weights reloaded") > kDuringReloads || r.WaitExit(0ms) != -1; }, 60s))
+      << r.Output();
+  ASSERT_EQ(r.WaitExit(0ms), -1) << r.Output();
+  r.Signal(SIGTERM);
+  EXPECT_EQ(r.WaitExit(60s), 0) << r.Output();
+  EXPECT_TRUE(r.Logged(kToStopped)) << r.Output();
 }
 
 TEST(LifecycleProcessTest, NegativeLameDuckIsRefused) {

@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <cstdio>
+#include <optional>
 #include <thread>
 
 #include "absl/flags/flag.h"
@@ -12,6 +13,7 @@
 #include "absl/strings/match.h"
 #include "ops/thread_priority.h"
 #include "ops/inference_server.h"
+#include "ops/signal_inbox.h"
 #include "spdlog/spdlog.h"
 
 // Each default is read from a default-constructed ServerOptions (inference_server.h), their one
@@ -156,13 +158,13 @@ int main(int argc, char** argv) {
   }
   spdlog::set_level(level);
   RaiseDescriptorLimit();
-  // Block the shutdown signals and SIGHUP (reload the weights) in every thread; main waits for them.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGHUP);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // Shutdown (SIGINT, SIGTERM) and reload (SIGHUP) signals come to main through the inbox; threads
+  // started from here on block them (server/src/ops/signal_inbox.h says why not sigwait).
+  auto signals = equidiff::server::SignalInbox::Install({SIGINT, SIGTERM, SIGHUP});
+  if (!signals.ok()) {
+    spdlog::critical("cannot install the signal handlers: {}", signals.status().ToString());
+    return 1;
+  }
 
   equidiff::server::ServerOptions o;
   o.address = absl::GetFlag(FLAGS_address);
@@ -219,24 +221,24 @@ int main(int argc, char** argv) {
   }
   std::printf("listening on port %d\n", (*server)->port());
   std::fflush(stdout);
-  int sig = 0;
   // SIGHUP: reload --weights (validated first; a bad file leaves the old weights serving).
-  while (sigwait(&signals, &sig) == 0 && sig == SIGHUP) {
+  std::optional<int> sig;
+  while (!(sig = (*signals)->Next()) || *sig == SIGHUP) {
+    if (!sig) continue;
     spdlog::info("received SIGHUP: reloading {}", absl::GetFlag(FLAGS_weights));
     auto r = (*server)->ReloadWeights("");  // logs its outcome, failures included
     (void)r;
   }
-  spdlog::info("received signal {}", sig);
+  spdlog::info("received signal {}", *sig);
   // Shutdown runs on its own thread (server/src/ops/lifecycle.h); here a second signal cuts the lame duck short.
   std::thread stopping([&] {
     (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(o.drain_seconds * 1000)),
                         std::chrono::milliseconds(static_cast<int64_t>(o.lame_duck_seconds * 1000)));
   });
-  const timespec poll{0, 100'000'000};
   while (!(*server)->lifecycle().WaitUntilAtLeast(equidiff::server::Lifecycle::State::kDraining, std::chrono::milliseconds(0))) {
-    const int got = sigtimedwait(&signals, nullptr, &poll);
+    const std::optional<int> got = (*signals)->Next(std::chrono::milliseconds(100));
     if (got == SIGHUP) spdlog::warn("SIGHUP while shutting down: weights not reloaded");
-    else if (got > 0) (*server)->lifecycle().CutLameDuckShort();
+    else if (got) (*server)->lifecycle().CutLameDuckShort();
   }
   stopping.join();
   return 0;
