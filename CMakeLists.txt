@@ -31,16 +31,20 @@ endif()
 if(EQUIDIFF_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
-  # Debian's abseil is built without TSan: the project's absl::Mutex and CondVar calls go through
-  # tests/support/tsan_absl_mutex.cc, which tells TSan about each lock (linked into every target).
-  set(tsan_wrapped _ZN4absl7debian35Mutex4LockEv _ZN4absl7debian35Mutex6UnlockEv _ZN4absl7debian35MutexD1Ev
-      _ZN4absl7debian37CondVar4WaitEPNS0_5MutexE _ZN4absl7debian37CondVar15WaitWithTimeoutEPNS0_5MutexENS0_8DurationE)
-  foreach(symbol ${tsan_wrapped})
-    add_link_options(-Wl,--wrap=${symbol})
+  # Debian's abseil and gRPC are built without TSan: every absl::Mutex and CondVar call in the
+  # process (the project's, gRPC's, abseil's own) goes through tests/support/tsan_absl_mutex.cc,
+  # which tells TSan about each lock. Its definitions interpose on abseil's: the executable
+  # exports them, and the dynamic linker looks in the executable first.
+  set(tsan_interposed _ZN4absl7debian35Mutex4LockEv _ZN4absl7debian35Mutex6UnlockEv _ZN4absl7debian35Mutex7TryLockEv
+      _ZN4absl7debian35MutexD1Ev _ZN4absl7debian37CondVar4WaitEPNS0_5MutexE
+      _ZN4absl7debian37CondVar15WaitWithTimeoutEPNS0_5MutexENS0_8DurationE
+      _ZN4absl7debian37CondVar16WaitWithDeadlineEPNS0_5MutexENS0_4TimeE)
+  foreach(symbol ${tsan_interposed})
+    add_link_options(-Wl,--export-dynamic-symbol=${symbol})
   endforeach()
   find_package(absl REQUIRED)
-  # An object library, so that its wrappers are in every binary, also in one whose own code takes
-  # no Mutex (the linker checks the shared abseil's calls against the wrapped names too).
+  # An object library, so that the definitions are in every executable, also in one whose own
+  # code takes no Mutex (gRPC's calls reach them all the same).
   add_library(equidiff_tsan_absl OBJECT tests/support/tsan_absl_mutex.cc)
   target_link_libraries(equidiff_tsan_absl PUBLIC absl::synchronization)
   link_libraries(equidiff_tsan_absl)

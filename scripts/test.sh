@@ -16,11 +16,11 @@ cmake --build build-asan -j"$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure \
   -E "pytorch_twin_tests|parity_fixture_regenerate|parity_test_fresh_fixture|training_scale_tests|sumo_pipeline_test|docs_links_test"
-# ThreadSanitizer: the scheduler (its absl::Mutex calls annotated for TSan by
-# tests/support/tsan_absl_mutex.cc), the completion thread and the step threads' worker pool.
-# Not the server and client tests: gRPC's own hand-offs between its threads are compiled without
-# TSan in Debian, invisible to it (docs/testing.md#threadsanitizer).
-tsan_tests=(completion_executor_test batching_test scheduler_test admission_test)
+# ThreadSanitizer: the scheduler (every absl::Mutex call in the process annotated for TSan by
+# tests/support/tsan_absl_mutex.cc), the completion thread, the step threads' worker pool, the
+# lifecycle states and the signal inbox. Not the server and client tests: gRPC's lock-free code is
+# compiled without TSan in Debian, invisible to it (docs/testing.md#threadsanitizer).
+tsan_tests=(completion_executor_test batching_test scheduler_test admission_test lifecycle_test signal_inbox_test)
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEQUIDIFF_TSAN=ON -DEQUIDIFF_BUILD_BENCH=OFF
 cmake --build build-tsan -j"$jobs" --target "${tsan_tests[@]}"
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
