@@ -162,18 +162,21 @@ void BatchRunner::SendSnapshot(const std::shared_ptr<Work>& work) {
   const int iteration = batch_->iteration(w.slots[0]);
   if (iteration % w.request.snapshot_every != 0) return;
   if (w.wants_snapshot && !w.wants_snapshot()) return;
+  // The copy's size is known before it is made: a snapshot over the bound is skipped uncopied.
+  const int64_t expected_bytes =
+      static_cast<int64_t>(w.rows_running) * EngineOf(w)->params().config.future_len * sizeof(Point);
+  if (w.snapshot_bytes_queued.load() + expected_bytes > Work::kMaxQueuedSnapshotBytes) {
+    metrics_->StreamSnapshotDropped();
+    return;
+  }
   Work::States states(w.request.targets.size());
-  int64_t bytes = 0;
+  int64_t bytes = 0;  // what the copy holds, which the delivery subtracts again
   for (int r = 0; r < w.total_rows(); ++r) {
     if (w.slots[r] < 0) continue;
     std::vector<Point> traj;
     batch_->Trajectory(w.slots[r], traj);
     bytes += static_cast<int64_t>(traj.size() * sizeof(Point));
     states[r / w.request.samples].push_back(std::move(traj));
-  }
-  if (w.snapshot_bytes_queued.load() + bytes > Work::kMaxQueuedSnapshotBytes) {
-    metrics_->StreamSnapshotDropped();
-    return;
   }
   const int next_k = iteration < w.schedule.iterations() ? w.schedule.timesteps[iteration] : -1;
   w.snapshot_bytes_queued.fetch_add(bytes);
