@@ -8,9 +8,9 @@
 //   margin the policy applied, is compared with its deadline.
 // Neither is zero yet (docs/admission.md#what-it-does-not-promise-yet): a call admitted into a
 // light batch is slowed when later calls join it, and the margin those slow calls teach then
-// refuses some calls that would have fit. The test holds both below the rates measured when
-// the policy landed (under 2 % and 2.5 % of calls; the largest seen were 1.7 % and 2.4 %), so a
-// change that makes either worse fails.
+// refuses some calls that would have fit. The test holds both below the rates measured when the
+// estimate learnt that rows beyond a batch's room wait for rows to end (under 1 % and 4.5 % of
+// calls; the largest seen were 0.9 % and 3.8 %), so a change that makes either worse fails.
 #include <algorithm>
 #include <cstdio>
 #include <deque>
@@ -46,10 +46,17 @@ class SimThread {
   };
   std::vector<Row> rows;
 
-  int committed() const {
+  int committed_uncapped() const {
     int n = 0;
     for (int c : active) n += calls[c].rows - calls[c].rows_done;
-    return std::min(n, kCapacity);
+    return n;
+  }
+  int committed() const { return std::min(committed_uncapped(), kCapacity); }
+  std::vector<int> RowsEndIn() const {
+    std::vector<int> steps;
+    for (const Row& r : rows) steps.push_back(r.left);
+    std::sort(steps.begin(), steps.end());
+    return steps;
   }
   int StepsUntilFree() const {
     if (static_cast<int>(rows.size()) < kCapacity) return 0;
@@ -129,7 +136,7 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
     if (WouldTakeSeconds(sim, c, at_start, clock.Now(), stepping ? step_end : clock.Now()) * margin <= left_s)
       ++out.refused_but_would_have_finished;
   };
-  auto report = [&] { policy.ReportThread(0, sim.committed(), sim.StepsUntilFree()); };
+  auto report = [&] { policy.ReportThread(0, sim.committed_uncapped(), sim.StepsUntilFree(), sim.RowsEndIn()); };
   while (out.calls < n_calls || !sim.active.empty() || !sim.queue.empty()) {
     if (out.calls < n_calls && (!stepping || next_arrival < step_end)) {
       // An arrival, judged against the state the thread reported at its last step.
@@ -187,7 +194,8 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
     while (!sim.queue.empty() && sim.committed() < kCapacity) {
       const int c = sim.queue.front();
       sim.queue.pop_front();
-      const auto at = AdmissionPoint::Start(sim.committed());
+      const std::vector<int> rows_end_in = sim.RowsEndIn();
+      const auto at = AdmissionPoint::Start(sim.committed_uncapped(), rows_end_in);
       const auto e = policy.Estimate(sim.calls[c].rows, sim.calls[c].iterations, at);
       const double margin = e && e->idle ? 1.0 : policy.margin();
       if (auto s = policy.Judge(*sim.calls[c].work, at); !s.ok()) {
@@ -220,8 +228,8 @@ TEST(AdmissionSimulationTest, BelowSaturationFewAdmittedCallsExpireAndFewFinisha
                   seed, load, o.admitted, o.refused, o.expired, o.refused_but_would_have_finished);
       SCOPED_TRACE("seed " + std::to_string(seed) + ", load " + std::to_string(load));
       EXPECT_EQ(o.calls, 3000);
-      EXPECT_LT(o.expired, 0.02 * o.calls);
-      EXPECT_LT(o.refused_but_would_have_finished, 0.025 * o.calls);
+      EXPECT_LT(o.expired, 0.01 * o.calls);
+      EXPECT_LT(o.refused_but_would_have_finished, 0.045 * o.calls);
       EXPECT_GT(o.admitted, 0.6 * o.calls);
     }
   }

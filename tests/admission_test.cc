@@ -143,23 +143,54 @@ TEST(AdmissionPolicyTest, ArrivalAndStartUseTheSameFormula) {
   ManualClock clock;
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
-  p.ReportThread(0, 10, 0);  // busy, with room
+  const std::vector<int> rows_end_in(10, 5);  // busy, with room: 10 rows that end in 5 steps
+  p.ReportThread(0, 10, 0, rows_end_in);
   const auto arrival = p.Estimate(192, 20, AdmissionPoint::Arrival(0));
-  const auto start = p.Estimate(192, 20, AdmissionPoint::Start(10));
+  const auto start = p.Estimate(192, 20, AdmissionPoint::Start(10, rows_end_in));
   ASSERT_TRUE(arrival && start);
   EXPECT_EQ(arrival->waves, 3);
   EXPECT_EQ(start->waves, 3);
   EXPECT_DOUBLE_EQ(arrival->total_s(), start->total_s());
-  EXPECT_DOUBLE_EQ(start->total_s(), 3 * 20 * 0.004);
+  // Its first wave's last 10 rows wait the 5 steps until those rows end, then 3 waves of 20.
+  EXPECT_DOUBLE_EQ(start->wait_s, 5 * 0.004);
+  EXPECT_DOUBLE_EQ(start->total_s(), (5 + 3 * 20) * 0.004);
   auto w = CallOf(192, 20);
   w->accepted = clock.Now();
-  w->deadline = clock.Now() + 250ms;  // 240 ms x 1.25 does not fit
+  w->deadline = clock.Now() + 250ms;  // 260 ms x 1.25 does not fit
   EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival(0)).code(), absl::StatusCode::kDeadlineExceeded);
-  const absl::Status at_start = p.Judge(*w, AdmissionPoint::Start(10));
+  const absl::Status at_start = p.Judge(*w, AdmissionPoint::Start(10, rows_end_in));
   EXPECT_EQ(at_start.code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_THAT(at_start.message(), HasSubstr("3 x 20 iterations at 4.00 ms/step of 64 rows"));
   EXPECT_THAT(at_start.message(), HasSubstr("not started"));
-  EXPECT_NEAR(w->projected_s, 0.240, 1e-9);
+  EXPECT_NEAR(w->projected_s, 0.260, 1e-9);
+}
+
+// Rows beyond a batch's room start as rows end: those running now, or the call's own first rows
+// after its iterations, whichever free the rows it needs first.
+TEST(AdmissionPolicyTest, RowsBeyondTheRoomWaitForRowsToEnd) {
+  EXPECT_EQ(StepsUntilRowsFree({3, 8, 50}, 0, 10, 20), 0);   // it fits
+  EXPECT_EQ(StepsUntilRowsFree({3, 8, 50}, 2, 10, 20), 8);   // the two rows that end first
+  EXPECT_EQ(StepsUntilRowsFree({50, 60}, 2, 10, 20), 20);    // its own first rows end sooner
+  // Ten of its own, then two of theirs (its own second rows, ending at 40, are not counted: the
+  // wait is an upper bound).
+  EXPECT_EQ(StepsUntilRowsFree({50, 60}, 12, 10, 20), 60);
+  EXPECT_EQ(StepsUntilRowsFree({}, 3, 0, 20), 0);            // nothing runs: nothing to wait for
+  EXPECT_EQ(StepsUntilRowsFree({4}, 3, 0, 20), 12);          // more than one turnover of the batch
+
+  // Through the policy: 60 of 64 rows run; 4 of them end in 2 steps, the rest in 100.
+  ManualClock clock;
+  AdmissionPolicy p(Options(64), clock);
+  for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
+  std::vector<int> ends(56, 100);
+  ends.insert(ends.begin(), 4, 2);
+  p.ReportThread(0, 60, 0, ends);
+  const auto small = p.Estimate(4, 20, AdmissionPoint::Arrival(0));  // fits in the room
+  const auto large = p.Estimate(12, 20, AdmissionPoint::Arrival(0));  // 8 rows beyond it
+  ASSERT_TRUE(small && large);
+  EXPECT_DOUBLE_EQ(small->wait_s, 0);
+  // 4 of its 8 rows beyond the room start after 2 steps, the other 4 when its own first 4 end.
+  EXPECT_DOUBLE_EQ(large->wait_s, 20 * 0.004);
+  EXPECT_DOUBLE_EQ(large->total_s(), (20 + 20) * 0.004);
 }
 
 TEST(AdmissionPolicyTest, QueuedWorkAndFullBatchesAddTheirTime) {

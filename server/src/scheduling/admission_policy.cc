@@ -12,6 +12,16 @@ double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).coun
 
 }  // namespace
 
+int StepsUntilRowsFree(absl::Span<const int> rows_end_in, int beyond_room, int own_rows, int iterations) {
+  if (beyond_room <= 0) return 0;
+  std::vector<int> ends(rows_end_in.begin(), rows_end_in.end());
+  ends.insert(std::upper_bound(ends.begin(), ends.end(), iterations), std::max(0, own_rows), iterations);
+  if (ends.empty()) return 0;
+  const int n = static_cast<int>(ends.size());
+  if (beyond_room <= n) return ends[beyond_room - 1];
+  return ends.back() * ((beyond_room + n - 1) / n);  // more than one turnover of the batch
+}
+
 AdmissionPolicy::AdmissionPolicy(AdmissionOptions options, const TimeSource& clock)
     : options_(options),
       clock_(clock),
@@ -19,9 +29,9 @@ AdmissionPolicy::AdmissionPolicy(AdmissionOptions options, const TimeSource& clo
       margin_(clock, options.fixed_margin),
       threads_(std::max(1, options.compute_threads)) {}
 
-void AdmissionPolicy::ReportThread(int thread, int rows, int steps_until_free) {
+void AdmissionPolicy::ReportThread(int thread, int rows, int steps_until_free, std::vector<int> rows_end_in) {
   absl::MutexLock l(&mu_);
-  threads_[thread] = {rows, steps_until_free};
+  threads_[thread] = {rows, steps_until_free, std::move(rows_end_in)};
 }
 
 // Idle: nothing queued ahead and no compute thread running a row.
@@ -40,7 +50,7 @@ double AdmissionPolicy::WaitForRowSeconds() const {
   }
   double wait_s = std::numeric_limits<double>::infinity();
   for (const ThreadState& t : threads)
-    wait_s = std::min(wait_s, t.steps_until_free * steps_.StepSeconds(std::max(1, t.rows)));
+    wait_s = std::min(wait_s, t.steps_until_free * steps_.StepSeconds(std::clamp(t.rows, 1, options_.max_batch_rows)));
   return wait_s;
 }
 
@@ -59,6 +69,9 @@ std::optional<CompletionEstimate> AdmissionPolicy::Estimate(int rows, int iterat
   }
   if (at.starting_beside_rows) {
     e.batch_rows = std::min(capacity, *at.starting_beside_rows + wave_rows);
+    const int committed = *at.starting_beside_rows;
+    e.wait_s = StepsUntilRowsFree(at.rows_end_in, committed + wave_rows - capacity, capacity - committed, iterations) *
+               steps_.StepSeconds(capacity);
   } else {
     e.wait_s = WaitForRowSeconds();
     const double full_batch_s = steps_.StepSeconds(capacity);
@@ -67,13 +80,21 @@ std::optional<CompletionEstimate> AdmissionPolicy::Estimate(int rows, int iterat
     // A call that waits for rows steps in a full batch; one that starts at once joins the
     // least loaded thread's batch.
     int least_rows = capacity;
+    int overflow_steps = 0;  // until its rows beyond that batch's room can start
     {
       absl::MutexLock l(&mu_);
+      const ThreadState* least = nullptr;
       for (const ThreadState& t : threads_)
-        if (t.steps_until_free == 0) least_rows = std::min(least_rows, t.rows);
+        if (t.steps_until_free == 0 && (!least || t.rows < least->rows)) least = &t;
+      if (least) {
+        least_rows = std::min(least->rows, capacity);
+        overflow_steps = StepsUntilRowsFree(least->rows_end_in, least->rows + wave_rows - capacity,
+                                            capacity - least->rows, iterations);
+      }
     }
     const bool waits = at.queued_row_steps > 0 || e.wait_s > 0;
     e.batch_rows = waits ? capacity : std::min(capacity, least_rows + wave_rows);
+    if (!waits) e.wait_s = overflow_steps * steps_.StepSeconds(capacity);
   }
   e.step_s = steps_.StepSeconds(e.batch_rows);
   return e;

@@ -18,6 +18,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
+#include "absl/types/span.h"
 #include "absl/synchronization/mutex.h"
 #include "scheduling/clock.h"
 #include "scheduling/estimate_margin.h"
@@ -36,16 +37,23 @@ struct AdmissionOptions {
 // Where a call is judged.
 struct AdmissionPoint {
   // On arrival: the row-steps queued ahead of it; it waits for the soonest free batch row.
-  static AdmissionPoint Arrival(int64_t queued_row_steps) { return {queued_row_steps, std::nullopt}; }
-  // When a compute thread starts it: nothing ahead; it joins a batch of `rows` rows.
-  static AdmissionPoint Start(int rows) { return {0, rows}; }
+  static AdmissionPoint Arrival(int64_t queued_row_steps) { return {queued_row_steps, std::nullopt, {}}; }
+  // When a compute thread starts it: nothing ahead; it joins a batch whose started calls hold or
+  // wait for `rows` rows, and whose running rows end in `rows_end_in` steps (ascending).
+  static AdmissionPoint Start(int rows, absl::Span<const int> rows_end_in = {}) { return {0, rows, rows_end_in}; }
   int64_t queued_row_steps = 0;
   std::optional<int> starting_beside_rows;
+  absl::Span<const int> rows_end_in;  // Start only; the caller's, valid during the call
 };
+
+// Steps until a call's last rows can start in a batch that has no room for them: its rows beyond
+// the room start as rows end, those running now (ending in `rows_end_in` steps, ascending) and its
+// own first `own_rows`, which end after its `iterations`. 0 if `beyond_room` <= 0.
+int StepsUntilRowsFree(absl::Span<const int> rows_end_in, int beyond_room, int own_rows, int iterations);
 
 // Seconds from now until a call finishes, before the margin: the terms of the formula.
 struct CompletionEstimate {
-  double wait_s = 0;   // until a batch row frees (arrival only)
+  double wait_s = 0;   // until a batch row frees, or until its rows beyond the batch's room can start
   double queue_s = 0;  // the queued work ahead, at every compute thread's full-batch rate
   int waves = 1;       // batch-fulls of its own rows, run one after another
   int iterations = 0;  // of its sampler
@@ -62,8 +70,9 @@ class AdmissionPolicy {
   // --- What the compute threads report.
   // A step of `rows` rows that took `compute_s` (the step and the busy time since the last one).
   void ObserveStep(int rows, double compute_s) { steps_.Observe(rows, compute_s); }
-  // Compute thread `thread` runs `rows` rows; when full, its first rows finish in `steps` steps.
-  void ReportThread(int thread, int rows, int steps_until_free);
+  // Compute thread `thread`'s started calls hold or wait for `rows` rows; when full, its first
+  // rows finish in `steps_until_free` steps; its running rows end in `rows_end_in` steps (ascending).
+  void ReportThread(int thread, int rows, int steps_until_free, std::vector<int> rows_end_in = {});
   // A call estimated at `estimated_s` took `actual_s` from acceptance (what the margin learns).
   void ObserveCall(double actual_s, double estimated_s) { margin_.Observe(actual_s, estimated_s); }
 
@@ -81,6 +90,7 @@ class AdmissionPolicy {
   struct ThreadState {
     int rows = 0;
     int steps_until_free = 0;
+    std::vector<int> rows_end_in;
   };
   bool Idle(const AdmissionPoint& at) const;
   double WaitForRowSeconds() const;

@@ -44,10 +44,21 @@ bool BatchRunner::PrepareBatch() {
   return true;
 }
 
-int BatchRunner::committed_rows() const {
+int BatchRunner::wanted_rows() const {
   int rows = 0;
   for (const auto& w : active_) rows += w->rows_running + w->rows_waiting();
-  return std::min(rows, max_rows_);
+  return rows;
+}
+
+std::vector<int> BatchRunner::RowsEndIn() const {
+  std::vector<int> steps;
+  if (!batch_) return steps;
+  steps.reserve(batch_->active());
+  for (const auto& w : active_)
+    for (int slot : w->slots)
+      if (slot >= 0) steps.push_back(w->schedule.iterations() - batch_->iteration(slot));
+  std::sort(steps.begin(), steps.end());
+  return steps;
 }
 
 int BatchRunner::room() const {
@@ -78,7 +89,9 @@ void BatchRunner::Start(std::shared_ptr<Work> w) {
   if (Expired(*w, clock_.Now())) return Finish(*w, absl::DeadlineExceededError("deadline passed while queued"));
   if (w->cancelled) return Finish(*w, absl::CancelledError("cancelled by the client while queued"));
   const auto t0 = clock_.Now();
-  if (auto s = admission_->Judge(*w, AdmissionPoint::Start(committed_rows())); !s.ok()) return Finish(*w, s);
+  const std::vector<int> rows_end_in = RowsEndIn();
+  if (auto s = admission_->Judge(*w, AdmissionPoint::Start(wanted_rows(), rows_end_in)); !s.ok())
+    return Finish(*w, s);
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
   // Usually done already by the scheduler's prefetch thread while the request was queued.
@@ -216,14 +229,9 @@ void BatchRunner::AbortAll(const absl::Status& status) {
 
 // For admission's estimates: the rows this thread runs and how long a newcomer waits for one.
 void BatchRunner::ReportToAdmission() {
-  int steps = 0;
-  if (batch_ && batch_->full()) {
-    steps = std::numeric_limits<int>::max();
-    for (const auto& w : active_)
-      for (int slot : w->slots)
-        if (slot >= 0) steps = std::min(steps, w->schedule.iterations() - batch_->iteration(slot));
-  }
-  admission_->ReportThread(index_, committed_rows(), steps);
+  std::vector<int> rows_end_in = RowsEndIn();
+  const int steps_until_free = batch_ && batch_->full() && !rows_end_in.empty() ? rows_end_in.front() : 0;
+  admission_->ReportThread(index_, wanted_rows(), steps_until_free, std::move(rows_end_in));
 }
 
 void BatchRunner::ReportState() {

@@ -67,8 +67,11 @@ class BatchRunner {
   void Step();
   // The thread found nothing to run: the time until its next step is idleness, not overhead.
   void NoteIdle() { last_step_end_.reset(); }
-  // Rows the started requests hold or are waiting for, up to the batch's capacity.
-  int committed_rows() const;
+  // Rows the started requests hold or are waiting for (may exceed the batch's capacity: admission
+  // counts a newcomer's rows beyond the room from it).
+  int wanted_rows() const;
+  // Steps until each running row ends, ascending (admission_policy.h: StepsUntilRowsFree).
+  std::vector<int> RowsEndIn() const;
   // Ends every admitted request with `status` (shutdown).
   void AbortAll(const absl::Status& status);
 
