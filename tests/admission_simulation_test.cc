@@ -12,9 +12,9 @@
 //   (starting queued calls by the same rule, on the exact step costs); the refusal was wrong if
 //   the call would have finished in time (enlarged by the margin the policy applied) and every
 //   call that finished in time without it still would.
-// Neither is zero yet (docs/admission.md#what-it-does-not-promise-yet); the test holds both below
-// the rates measured when the batch began to protect its calls, so a change that makes either
-// worse fails.
+// Neither is zero yet (docs/admission.md#what-it-does-not-promise-yet); the test holds both to
+// the rates measured when admission began to project calls on the batch (with some room), so a
+// change that makes either clearly worse fails.
 #include <algorithm>
 #include <cstdio>
 #include <deque>
@@ -280,8 +280,9 @@ TEST(AdmissionSimulationTest, BelowSaturationFewAdmittedCallsExpireAndFewFinisha
                   seed, load, o.admitted, o.refused, o.expired, o.refused_but_would_have_finished);
       SCOPED_TRACE("seed " + std::to_string(seed) + ", load " + std::to_string(load));
       EXPECT_EQ(o.calls, 3000);
-      EXPECT_LT(o.expired, 0.01 * o.calls);
-      EXPECT_LT(o.refused_but_would_have_finished, 0.045 * o.calls);
+      // Measured when the projection landed: at most 5 and 25 of 3000 (docs/admission.md).
+      EXPECT_LE(o.expired, 0.003 * o.calls);
+      EXPECT_LE(o.refused_but_would_have_finished, 0.012 * o.calls);
       EXPECT_GT(o.admitted, 0.6 * o.calls);
     }
   }
