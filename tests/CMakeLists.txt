@@ -180,10 +180,6 @@ add_test(NAME scheduler_test COMMAND scheduler_test)
 add_executable(admission_test admission_test.cc admission_simulation_test.cc)
 target_link_libraries(admission_test PRIVATE equidiff_scheduler equidiff_test_support GTest::gmock GTest::gtest_main)
 add_test(NAME admission_test COMMAND admission_test)
-# The batch projection admission estimates with, on cases worked out by hand.
-add_executable(batch_projection_test batch_projection_test.cc)
-target_link_libraries(batch_projection_test PRIVATE equidiff_scheduler GTest::gtest_main)
-add_test(NAME batch_projection_test COMMAND batch_projection_test)
 # Every flag the server binary defines (read from its --help) has a description and is in docs/.
 add_test(NAME server_flags_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server_flags_test.py
          $<TARGET_FILE:equidiff_server>)

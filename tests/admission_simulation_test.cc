@@ -1,29 +1,23 @@
 // A randomized simulation of arrivals (seeded, thousands of calls, on the manual clock) against
 // the real AdmissionPolicy, judged at arrival and at start as the scheduler does, over a
-// simulated compute thread that follows BatchRunner's rules: a batch of kCapacity rows whose step
-// costs 2 ms + 50 us a row, free rows to the started call with the fewest rows running, calls
-// taken from the queue in arrival order while the room lasts (BatchRunner::room(), each taking
-// its rows from it), a call the policy holds back (starting would make an admitted call late)
-// left at the head of the queue, and the head judged even while there is no room. Deadlines
-// are 1x to 20x each call's unloaded time. It measures
+// simulated compute thread: a batch of kCapacity rows whose step costs 2 ms + 50 us a row, rows
+// filled in arrival order; deadlines from 1x to 20x each call's unloaded time. It measures
 // - admitted calls that expire (in the queue or during diffusion), and
-// - calls refused that would have finished: for each refusal the simulation is forked twice,
-//   without the call and with it admitted anyway, and run to its end with no further arrivals
-//   (starting queued calls by the same rule, on the exact step costs); the refusal was wrong if
-//   the call would have finished in time (enlarged by the margin the policy applied) and every
-//   call that finished in time without it still would.
-// Neither is zero yet (docs/admission.md#what-it-does-not-promise-yet); the test holds both to
-// the rates measured when admission began to project calls on the batch (with some room), so a
-// change that makes either clearly worse fails.
+// - calls refused that would have finished: for each refusal the simulation is forked, the
+//   call admitted anyway and run to its end, and the time it would have taken, enlarged by the
+//   margin the policy applied, is compared with its deadline.
+// Neither is zero yet (docs/admission.md#what-it-does-not-promise-yet): a call admitted into a
+// light batch is slowed when later calls join it, and the margin those slow calls teach then
+// refuses some calls that would have fit. The test holds both below the rates measured when the
+// estimate learnt that rows beyond a batch's room wait for rows to end (under 1 % and 4.5 % of
+// calls; the largest seen were 0.9 % and 3.8 %), so a change that makes either worse fails.
 #include <algorithm>
 #include <cstdio>
 #include <deque>
-#include <map>
 #include <random>
 
 #include "gtest/gtest.h"
 #include "scheduling/admission_policy.h"
-#include "scheduling/batch_projection.h"
 
 namespace equidiff::server {
 namespace {
@@ -33,53 +27,49 @@ using namespace std::chrono_literals;
 constexpr int kCapacity = 64;
 
 Clock::duration StepCost(int rows) { return 2ms + rows * 50us; }
-double StepCostSeconds(int rows) { return std::chrono::duration<double>(StepCost(rows)).count(); }
-double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
 struct SimCall {
   int rows = 0, iterations = 0;
+  Clock::time_point arrival;
   std::shared_ptr<Work> work;  // what the policy judges (rows, iterations, deadline, estimate)
   int rows_added = 0, rows_done = 0;
 };
 
-// The compute thread: queue, started calls, batch rows. Copyable, so that a refusal can be
-// replayed as an admission.
+// The compute thread: queue, batch, rows. Copyable, so a refusal can be replayed as an admission.
 class SimThread {
  public:
   std::vector<SimCall> calls;
-  std::deque<int> queue;    // call indices, arrival order
-  std::vector<int> active;  // started, not finished, in start order
+  std::deque<int> queue;   // call indices, arrival order
+  std::vector<int> active; // started, not finished
   struct Row {
     int call, left;
   };
   std::vector<Row> rows;
 
-  int Running(int c) const {
-    return static_cast<int>(std::count_if(rows.begin(), rows.end(), [c](const Row& r) { return r.call == c; }));
+  int committed_uncapped() const {
+    int n = 0;
+    for (int c : active) n += calls[c].rows - calls[c].rows_done;
+    return n;
   }
-  std::vector<StartedCall> Started() const {
-    std::vector<StartedCall> started;
-    for (int c : active) {
-      StartedCall s{{}, calls[c].rows - calls[c].rows_added, calls[c].iterations, calls[c].work->deadline};
-      for (const Row& r : rows)
-        if (r.call == c) s.running_left.push_back(r.left);
-      started.push_back(std::move(s));
-    }
-    return started;
+  int committed() const { return std::min(committed_uncapped(), kCapacity); }
+  std::vector<int> RowsEndIn() const {
+    std::vector<int> steps;
+    for (const Row& r : rows) steps.push_back(r.left);
+    std::sort(steps.begin(), steps.end());
+    return steps;
   }
-  // Each free row to the started call with the fewest rows running (then the earliest started).
+  int StepsUntilFree() const {
+    if (static_cast<int>(rows.size()) < kCapacity) return 0;
+    int steps = INT32_MAX;
+    for (const Row& r : rows) steps = std::min(steps, r.left);
+    return steps;
+  }
   void FillRows() {
-    while (static_cast<int>(rows.size()) < kCapacity) {
-      int next = -1, next_running = 0;
-      for (int c : active) {
-        if (calls[c].rows_added == calls[c].rows) continue;
-        const int running = Running(c);
-        if (next < 0 || running < next_running) next = c, next_running = running;
+    for (int c : active)
+      while (calls[c].rows_added < calls[c].rows && static_cast<int>(rows.size()) < kCapacity) {
+        rows.push_back({c, calls[c].iterations});
+        ++calls[c].rows_added;
       }
-      if (next < 0) return;
-      rows.push_back({next, calls[next].iterations});
-      ++calls[next].rows_added;
-    }
   }
   // One step; returns the calls it finished.
   std::vector<int> Step() {
@@ -98,65 +88,29 @@ class SimThread {
   }
 };
 
-// Whether call `c` starting now would make a started call late that is on time without it: the
-// policy's rule (AdmissionPolicy::Project) on the exact step costs.
-bool StartingMakesACallLate(const SimThread& sim, int c, Clock::time_point now, double margin) {
-  const std::vector<StartedCall> started = sim.Started();
-  const std::vector<StartedCall> newcomer = {{{}, sim.calls[c].rows, sim.calls[c].iterations, std::nullopt}};
-  const auto before = ProjectBatch(started, {}, kCapacity, StepCostSeconds).finish_s;
-  const auto after = ProjectBatch(started, newcomer, kCapacity, StepCostSeconds).finish_s;
-  for (size_t i = 0; i < started.size(); ++i) {
-    if (!started[i].deadline) continue;
-    const double left_s = Seconds(*started[i].deadline - now);
-    if (before[i] <= left_s && after[i] > before[i] * (1 + 1e-9) && after[i] * margin > left_s) return true;
-  }
-  return false;
-}
-
-// When each call of the fork finishes, run from `now` with no further arrivals (the running step,
-// if any, ends at `step_end`).
-std::map<int, Clock::time_point> RunToEnd(SimThread fork, Clock::time_point now, bool stepping,
-                                          Clock::time_point step_end, double margin) {
-  std::map<int, Clock::time_point> finished;
-  Clock::time_point t = now;
-  if (stepping) {
-    t = step_end;
-    for (int done : fork.Step()) finished[done] = t;
-  }
+// How long call `c` (appended to the queue at `now`) would take if admitted, everything ahead
+// of it running too: the fork runs to its end with no further arrivals.
+double WouldTakeSeconds(SimThread fork, int c, bool first_in_line, Clock::time_point now, Clock::time_point step_end) {
+  if (first_in_line) fork.queue.push_front(c);
+  else fork.queue.push_back(c);
+  Clock::time_point t = std::max(now, step_end);
   while (true) {
-    for (int room = RoomForANewCall(fork.Started(), kCapacity);
-         !fork.queue.empty() && room > 0 && !StartingMakesACallLate(fork, fork.queue.front(), t, margin);) {
-      room -= fork.calls[fork.queue.front()].rows;
+    while (!fork.queue.empty() && fork.committed() < kCapacity) {
       fork.active.push_back(fork.queue.front());
       fork.queue.pop_front();
     }
     fork.FillRows();
-    if (fork.rows.empty()) return finished;  // a call still queued here never starts: not finished
-    t += StepCost(static_cast<int>(fork.rows.size()));
-    for (int done : fork.Step()) finished[done] = t;
+    const int rows = static_cast<int>(fork.rows.size());
+    t += StepCost(rows);
+    for (int done : fork.Step())
+      if (done == c) return std::chrono::duration<double>(t - now).count();
   }
 }
 
 struct Outcome {
   int calls = 0, admitted = 0, refused = 0, expired = 0, refused_but_would_have_finished = 0;
+  double offered_load = 0;
 };
-
-// A call of `rows` rows and `iterations` steps, arriving now, with a deadline of `factor` times
-// its unloaded time.
-SimCall NewCall(const ManualClock& clock, int rows, int iterations, double factor) {
-  SimCall call;
-  call.rows = rows;
-  call.iterations = iterations;
-  call.work = std::make_shared<Work>();
-  call.work->request.targets.resize(1);
-  call.work->request.samples = rows;
-  call.work->schedule.timesteps.assign(iterations, 0);
-  call.work->accepted = clock.Now();
-  const double unloaded_s = iterations * StepCostSeconds(rows);
-  call.work->deadline =
-      clock.Now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(unloaded_s * factor));
-  return call;
-}
 
 Outcome Simulate(uint32_t seed, int n_calls, double load) {
   ManualClock clock;
@@ -165,53 +119,52 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
   const std::vector<int> rows_choice = {2, 8, 20, 40}, iters_choice = {10, 20, 200};
   std::discrete_distribution<int> iters_pick({0.4, 0.4, 0.2});
   const double mean_row_steps = 17.5 * (0.4 * 10 + 0.4 * 20 + 0.2 * 200);
-  const double saturation = kCapacity / StepCostSeconds(kCapacity);
+  const double saturation = kCapacity / std::chrono::duration<double>(StepCost(kCapacity)).count();
   std::exponential_distribution<double> gap(load * saturation / mean_row_steps);
   std::uniform_real_distribution<double> log_factor(0, std::log(20.0));
 
   SimThread sim;
   Outcome out;
+  out.offered_load = load;
   Clock::time_point next_arrival = clock.Now(), step_end = clock.Now();
   bool stepping = false;
-  // A refusal: was it wrong? Forks with and without the call (at the queue's head if refused at
-  // its start, at its tail if on arrival).
-  auto judge_refusal = [&](int c, double margin, bool at_start) {
+  auto refused = [&](int c, const absl::Status& s, double margin, bool at_start) {
+    ASSERT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded) << s;
     ++out.refused;
-    SimThread with = sim;
-    if (at_start) with.queue.push_front(c);
-    else with.queue.push_back(c);
-    const auto without_c = RunToEnd(sim, clock.Now(), stepping, step_end, margin);
-    const auto with_c = RunToEnd(with, clock.Now(), stepping, step_end, margin);
     const Work& w = *sim.calls[c].work;
-    const auto it = with_c.find(c);
-    if (it == with_c.end() || Seconds(it->second - clock.Now()) * margin > Seconds(*w.deadline - clock.Now())) return;
-    for (const auto& [k, end] : without_c)
-      if (end <= *sim.calls[k].work->deadline && with_c.at(k) > *sim.calls[k].work->deadline) return;
-    ++out.refused_but_would_have_finished;
+    const double left_s = std::chrono::duration<double>(*w.deadline - clock.Now()).count();
+    if (WouldTakeSeconds(sim, c, at_start, clock.Now(), stepping ? step_end : clock.Now()) * margin <= left_s)
+      ++out.refused_but_would_have_finished;
   };
-  auto margin_for = [&](int c, const AdmissionPoint& at) {
-    const auto e = policy.Estimate(sim.calls[c].rows, sim.calls[c].iterations, at);
-    return e && e->idle ? 1.0 : policy.margin();
-  };
-  auto report = [&] { policy.ReportThread(0, sim.Started()); };
+  auto report = [&] { policy.ReportThread(0, sim.committed_uncapped(), sim.StepsUntilFree(), sim.RowsEndIn()); };
   while (out.calls < n_calls || !sim.active.empty() || !sim.queue.empty()) {
     if (out.calls < n_calls && (!stepping || next_arrival < step_end)) {
       // An arrival, judged against the state the thread reported at its last step.
       clock.Advance(std::max(Clock::duration{}, next_arrival - clock.Now()));
-      const int rows = rows_choice[gen() % rows_choice.size()];
-      const int iterations = iters_choice[iters_pick(gen)];
-      sim.calls.push_back(NewCall(clock, rows, iterations, std::exp(log_factor(gen))));
+      SimCall call;
+      call.rows = rows_choice[gen() % rows_choice.size()];
+      call.iterations = iters_choice[iters_pick(gen)];
+      call.arrival = clock.Now();
+      call.work = std::make_shared<Work>();
+      call.work->request.targets.resize(1);
+      call.work->request.samples = call.rows;
+      call.work->schedule.timesteps.assign(call.iterations, 0);
+      call.work->accepted = clock.Now();
+      const double unloaded_s = call.iterations * std::chrono::duration<double>(StepCost(call.rows)).count();
+      call.work->deadline = clock.Now() + std::chrono::duration_cast<Clock::duration>(
+                                              std::chrono::duration<double>(unloaded_s * std::exp(log_factor(gen))));
+      sim.calls.push_back(call);
       const int c = static_cast<int>(sim.calls.size()) - 1;
       ++out.calls;
-      std::vector<StartedCall> queued;
-      for (int q : sim.queue)
-        queued.push_back({{}, sim.calls[q].rows, sim.calls[q].iterations, sim.calls[q].work->deadline});
-      const auto at = AdmissionPoint::Arrival(queued);
-      const double margin = margin_for(c, at);
+      int64_t ahead = 0;
+      for (int q : sim.queue) ahead += int64_t{sim.calls[q].rows} * sim.calls[q].iterations;
+      const auto at = AdmissionPoint::Arrival(ahead);
+      const auto e = policy.Estimate(call.rows, call.iterations, at);
+      const double margin = e && e->idle ? 1.0 : policy.margin();
       if (auto s = policy.Judge(*sim.calls[c].work, at); !s.ok()) {
-        EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded) << s;
-        judge_refusal(c, margin, false);
-        sim.calls[c].rows_done = sim.calls[c].rows;  // refused: out of the simulation
+        refused(c, s, margin, false);
+        sim.calls[c].work->deadline.reset();  // refused: out of the simulation
+        sim.calls[c].rows_done = sim.calls[c].rows;
       } else {
         sim.queue.push_back(c);
       }
@@ -220,18 +173,17 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
     } else if (stepping) {  // the running step ends
       clock.Advance(step_end - clock.Now());
       const int rows = static_cast<int>(sim.rows.size());
-      policy.ObserveStep(rows, StepCostSeconds(rows));
+      policy.ObserveStep(rows, std::chrono::duration<double>(StepCost(rows)).count());
       for (int c : sim.Step()) {
         const Work& w = *sim.calls[c].work;
         if (clock.Now() > *w.deadline) ++out.expired;
-        policy.ObserveCall(Seconds(clock.Now() - w.accepted), w.estimate_s);
+        policy.ObserveCall(std::chrono::duration<double>(clock.Now() - w.accepted).count(), w.estimate_s);
       }
       stepping = false;
       report();
     }
-    // Between steps: queued calls whose deadline passed leave; the rest are taken in order while
-    // the room lasts, each judged again at its start; one held back stays at the head. Without
-    // room the head is judged all the same, to be refused once it can no longer finish in time.
+    // Between steps: queued calls whose deadline passed leave; the rest start while rows are
+    // free, each judged again at its start.
     for (auto it = sim.queue.begin(); it != sim.queue.end();)
       if (clock.Now() > *sim.calls[*it].work->deadline) {
         ++out.expired;
@@ -239,22 +191,17 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
       } else {
         ++it;
       }
-    for (int room = RoomForANewCall(sim.Started(), kCapacity), judged_without_room = 0; !sim.queue.empty();) {
-      if (room <= 0 && judged_without_room++ > 0) break;
+    while (!sim.queue.empty() && sim.committed() < kCapacity) {
       const int c = sim.queue.front();
-      const std::vector<StartedCall> started = sim.Started();
-      const auto at = AdmissionPoint::Start(started);
-      const double margin = margin_for(c, at);
-      bool must_wait = false;
-      if (auto s = policy.Judge(*sim.calls[c].work, at, &must_wait); !s.ok()) {
-        EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded) << s;
-        sim.queue.pop_front();
-        judge_refusal(c, margin, true);
+      sim.queue.pop_front();
+      const std::vector<int> rows_end_in = sim.RowsEndIn();
+      const auto at = AdmissionPoint::Start(sim.committed_uncapped(), rows_end_in);
+      const auto e = policy.Estimate(sim.calls[c].rows, sim.calls[c].iterations, at);
+      const double margin = e && e->idle ? 1.0 : policy.margin();
+      if (auto s = policy.Judge(*sim.calls[c].work, at); !s.ok()) {
+        refused(c, s, margin, true);
         continue;
       }
-      if (must_wait || room <= 0) break;
-      sim.queue.pop_front();
-      room -= sim.calls[c].rows;
       ++out.admitted;
       sim.active.push_back(c);
     }
@@ -263,10 +210,11 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
     if (!sim.rows.empty()) {
       stepping = true;
       step_end = clock.Now() + StepCost(static_cast<int>(sim.rows.size()));
-    } else if (out.calls >= n_calls && sim.queue.empty()) {
+    } else if (out.calls >= n_calls) {
       break;
     } else {
-      stepping = false;  // idle until the next arrival: no step, nothing observed
+      // Idle until the next arrival: no step, nothing observed.
+      stepping = false;
     }
   }
   return out;
@@ -280,9 +228,8 @@ TEST(AdmissionSimulationTest, BelowSaturationFewAdmittedCallsExpireAndFewFinisha
                   seed, load, o.admitted, o.refused, o.expired, o.refused_but_would_have_finished);
       SCOPED_TRACE("seed " + std::to_string(seed) + ", load " + std::to_string(load));
       EXPECT_EQ(o.calls, 3000);
-      // Measured when the projection landed: at most 5 and 25 of 3000 (docs/admission.md).
-      EXPECT_LE(o.expired, 0.003 * o.calls);
-      EXPECT_LE(o.refused_but_would_have_finished, 0.012 * o.calls);
+      EXPECT_LT(o.expired, 0.01 * o.calls);
+      EXPECT_LT(o.refused_but_would_have_finished, 0.045 * o.calls);
       EXPECT_GT(o.admitted, 0.6 * o.calls);
     }
   }

@@ -133,108 +133,77 @@ TEST(AdmissionPolicyTest, AdmitsEverythingUntilItHasMeasuredSteps) {
   AdmissionPolicy p(Options(), clock);
   auto w = CallOf(20, 200);
   w->deadline = clock.Now() + 1ns;
-  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival()).ok());
+  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival(0)).ok());
   EXPECT_EQ(w->estimate_s, 0);
 }
 
-// One estimate: a request of three batch-fulls joining a busy batch is projected on that batch,
-// whether it is judged on arrival or when a thread starts it (the two used to disagree).
-TEST(AdmissionPolicyTest, ArrivalAndStartUseTheSameEstimate) {
+// One formula: a request of three batch-fulls needs three waves of its iterations, whether it is
+// judged on arrival or when a thread starts it (the two used to disagree).
+TEST(AdmissionPolicyTest, ArrivalAndStartUseTheSameFormula) {
   ManualClock clock;
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
-  // Busy, with room: one started call of 10 rows that end in 5 steps.
-  const std::vector<StartedCall> started = {{std::vector<int>(10, 5), 0, 20, std::nullopt}};
-  p.ReportThread(0, started);
-  const auto arrival = p.Estimate(192, 20, AdmissionPoint::Arrival());
-  const auto start = p.Estimate(192, 20, AdmissionPoint::Start(started));
+  const std::vector<int> rows_end_in(10, 5);  // busy, with room: 10 rows that end in 5 steps
+  p.ReportThread(0, 10, 0, rows_end_in);
+  const auto arrival = p.Estimate(192, 20, AdmissionPoint::Arrival(0));
+  const auto start = p.Estimate(192, 20, AdmissionPoint::Start(10, rows_end_in));
   ASSERT_TRUE(arrival && start);
+  EXPECT_EQ(arrival->waves, 3);
+  EXPECT_EQ(start->waves, 3);
   EXPECT_DOUBLE_EQ(arrival->total_s(), start->total_s());
-  // 54 rows now, 10 more when those 10 end at step 5, and so on: its last rows end at step 65.
-  EXPECT_DOUBLE_EQ(start->total_s(), 65 * 0.004);
-  EXPECT_EQ(start->start_s, 0);
-  EXPECT_FALSE(start->held);
+  // Its first wave's last 10 rows wait the 5 steps until those rows end, then 3 waves of 20.
+  EXPECT_DOUBLE_EQ(start->wait_s, 5 * 0.004);
+  EXPECT_DOUBLE_EQ(start->total_s(), (5 + 3 * 20) * 0.004);
   auto w = CallOf(192, 20);
   w->accepted = clock.Now();
   w->deadline = clock.Now() + 250ms;  // 260 ms x 1.25 does not fit
-  EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival()).code(), absl::StatusCode::kDeadlineExceeded);
-  const absl::Status at_start = p.Judge(*w, AdmissionPoint::Start(started));
+  EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival(0)).code(), absl::StatusCode::kDeadlineExceeded);
+  const absl::Status at_start = p.Judge(*w, AdmissionPoint::Start(10, rows_end_in));
   EXPECT_EQ(at_start.code(), absl::StatusCode::kDeadlineExceeded);
-  EXPECT_THAT(at_start.message(), HasSubstr("starts in 0 ms, then 20 iterations; projected on its compute thread's batch"));
+  EXPECT_THAT(at_start.message(), HasSubstr("3 x 20 iterations at 4.00 ms/step of 64 rows"));
   EXPECT_THAT(at_start.message(), HasSubstr("not started"));
   EXPECT_NEAR(w->projected_s, 0.260, 1e-9);
 }
 
-// Rows beyond a batch's room start as rows end: those running now, or the call's own first rows.
+// Rows beyond a batch's room start as rows end: those running now, or the call's own first rows
+// after its iterations, whichever free the rows it needs first.
 TEST(AdmissionPolicyTest, RowsBeyondTheRoomWaitForRowsToEnd) {
+  EXPECT_EQ(StepsUntilRowsFree({3, 8, 50}, 0, 10, 20), 0);   // it fits
+  EXPECT_EQ(StepsUntilRowsFree({3, 8, 50}, 2, 10, 20), 8);   // the two rows that end first
+  EXPECT_EQ(StepsUntilRowsFree({50, 60}, 2, 10, 20), 20);    // its own first rows end sooner
+  // Ten of its own, then two of theirs (its own second rows, ending at 40, are not counted: the
+  // wait is an upper bound).
+  EXPECT_EQ(StepsUntilRowsFree({50, 60}, 12, 10, 20), 60);
+  EXPECT_EQ(StepsUntilRowsFree({}, 3, 0, 20), 0);            // nothing runs: nothing to wait for
+  EXPECT_EQ(StepsUntilRowsFree({4}, 3, 0, 20), 12);          // more than one turnover of the batch
+
+  // Through the policy: 60 of 64 rows run; 4 of them end in 2 steps, the rest in 100.
   ManualClock clock;
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
-  // 60 of 64 rows run; 4 of them end in 2 steps, the rest in 100.
   std::vector<int> ends(56, 100);
   ends.insert(ends.begin(), 4, 2);
-  p.ReportThread(0, {{ends, 0, 100, std::nullopt}});
-  const auto small = p.Estimate(4, 20, AdmissionPoint::Arrival());   // fits in the room
-  const auto large = p.Estimate(12, 20, AdmissionPoint::Arrival());  // 8 rows beyond it
+  p.ReportThread(0, 60, 0, ends);
+  const auto small = p.Estimate(4, 20, AdmissionPoint::Arrival(0));  // fits in the room
+  const auto large = p.Estimate(12, 20, AdmissionPoint::Arrival(0));  // 8 rows beyond it
   ASSERT_TRUE(small && large);
-  EXPECT_DOUBLE_EQ(small->total_s(), 20 * 0.004);
+  EXPECT_DOUBLE_EQ(small->wait_s, 0);
   // 4 of its 8 rows beyond the room start after 2 steps, the other 4 when its own first 4 end.
+  EXPECT_DOUBLE_EQ(large->wait_s, 20 * 0.004);
   EXPECT_DOUBLE_EQ(large->total_s(), (20 + 20) * 0.004);
 }
 
-// Queued calls ahead start before it, in order, each once there is room.
-TEST(AdmissionPolicyTest, QueuedCallsAheadStartFirst) {
+TEST(AdmissionPolicyTest, QueuedWorkAndFullBatchesAddTheirTime) {
   ManualClock clock;
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
-  p.ReportThread(0, {{std::vector<int>(64, 5), 0, 20, std::nullopt}});  // full: its rows end in 5 steps
-  // Two queued calls of 64 rows x 20 steps ahead: they run at steps 5-25 and 25-45.
-  const std::vector<StartedCall> queued(2, StartedCall{{}, 64, 20, std::nullopt});
-  const auto e = p.Estimate(20, 20, AdmissionPoint::Arrival(queued));
+  p.ReportThread(0, 64, 5);  // full: its first rows finish in 5 steps
+  const auto e = p.Estimate(20, 20, AdmissionPoint::Arrival(64 * 40));
   ASSERT_TRUE(e);
-  EXPECT_EQ(e->queued_ahead, 2);
-  EXPECT_DOUBLE_EQ(e->start_s, 45 * 0.004);
-  EXPECT_DOUBLE_EQ(e->total_s(), 65 * 0.004);
+  EXPECT_DOUBLE_EQ(e->wait_s, 5 * 0.004);
+  EXPECT_DOUBLE_EQ(e->queue_s, 40 * 0.004);  // 2560 row-steps at 64 rows per 4 ms
+  EXPECT_EQ(e->batch_rows, 64);
   EXPECT_FALSE(e->idle);
-}
-
-// A newcomer never joins where it would make an admitted call late: it is held back until it
-// may start, and its estimate includes the wait.
-TEST(AdmissionPolicyTest, ANewcomerIsHeldBackRatherThanMakeAnAdmittedCallLate) {
-  ManualClock clock;
-  AdmissionPolicy p(Options(64), clock);
-  // 2 ms a step alone, 4 ms beside 64 rows (interpolated in between).
-  for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(1, 0.002), p.ObserveStep(64, 0.004);
-  const double step32_s = 0.002 + 0.002 * 31 / 63;  // 32 rows: between the two measured sizes
-  // One started call: 32 rows, 100 steps left (298 ms alone), 425 ms to its deadline. A newcomer
-  // of 32 rows x 50 steps makes each step they share 4 ms: sharing k steps, the started call
-  // finishes in 298 ms + k x 1.016 ms, within 425 ms / 1.25 for k <= 40.
-  const std::vector<StartedCall> started = {{std::vector<int>(32, 100), 0, 100, clock.Now() + 425ms}};
-  p.ReportThread(0, started);
-  auto w = CallOf(32, 50);
-  w->accepted = clock.Now();
-  w->deadline = clock.Now() + 10s;
-  bool must_wait = false;
-  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Start(started), &must_wait).ok());
-  EXPECT_TRUE(must_wait) << "starting at once makes the started call late";
-  const auto e = p.Estimate(32, 50, AdmissionPoint::Start(started));
-  ASSERT_TRUE(e);
-  EXPECT_TRUE(e->held);
-  // Held back 60 steps, so that they share the started call's last 40.
-  EXPECT_NEAR(e->start_s, 60 * step32_s, 1e-9);
-  EXPECT_NEAR(e->total_s(), 70 * step32_s + 40 * 0.004, 1e-9);
-  const auto arrival = p.Estimate(32, 50, AdmissionPoint::Arrival());
-  ASSERT_TRUE(arrival);
-  EXPECT_TRUE(arrival->held);
-  EXPECT_DOUBLE_EQ(arrival->total_s(), e->total_s());
-  // With a deadline too short for that wait, it is refused instead.
-  w->deadline = clock.Now() + 300ms;
-  EXPECT_EQ(p.Judge(*w, AdmissionPoint::Start(started), &must_wait).code(), absl::StatusCode::kDeadlineExceeded);
-  // A started call without a deadline is not protected: it starts at once.
-  const std::vector<StartedCall> no_deadline = {{std::vector<int>(32, 100), 0, 100, std::nullopt}};
-  w->deadline = clock.Now() + 10s;
-  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Start(no_deadline), &must_wait).ok());
-  EXPECT_FALSE(must_wait);
 }
 
 // Whatever happened before, an idle server admits a call whose deadline exceeds its unloaded time.
@@ -244,15 +213,15 @@ TEST(AdmissionPolicyTest, AnIdleServerIsJudgedOnItsUnloadedTimeWhateverCameBefor
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(20, 0.002);
   for (int i = 0; i < 1000; ++i) p.ObserveStep(20, 1.0);         // a long slow period...
   for (int i = 0; i < 300; ++i) p.ObserveCall(10.0, 1.0);      // ...in which every call ran late
-  p.ReportThread(0, {});
+  p.ReportThread(0, 0, 0);
   auto w = CallOf(20, 10);
   w->accepted = clock.Now();
   w->deadline = clock.Now() + 21ms;  // unloaded: 10 x 2 ms
-  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival()).ok());
-  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Start({})).ok());
+  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival(0)).ok());
+  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Start(0)).ok());
   // The same call on a busy server is judged on the recent steps and the margin.
-  p.ReportThread(0, {{std::vector<int>(1, 5), 0, 10, std::nullopt}});
-  EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival()).code(), absl::StatusCode::kDeadlineExceeded);
+  p.ReportThread(0, 20, 0);
+  EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival(0)).code(), absl::StatusCode::kDeadlineExceeded);
 }
 
 // --- The Scheduler, its steps taking simulated time ----------------------------------------

@@ -1,5 +1,6 @@
 #include "scheduling/batch_runner.h"
 
+#include <limits>
 
 #include "spdlog/spdlog.h"
 #include "scheduling/work_encoding.h"
@@ -43,24 +44,21 @@ bool BatchRunner::PrepareBatch() {
   return true;
 }
 
-absl::Status BatchRunner::JudgeWithoutRoom(Work& w) const {
-  if (Expired(w, clock_.Now())) return absl::DeadlineExceededError("deadline passed while queued");
-  if (w.cancelled) return absl::CancelledError("cancelled by the client while queued");
-  const std::vector<StartedCall> started = StartedCalls();
-  return admission_->Judge(w, AdmissionPoint::Start(started));
+int BatchRunner::wanted_rows() const {
+  int rows = 0;
+  for (const auto& w : active_) rows += w->rows_running + w->rows_waiting();
+  return rows;
 }
 
-std::vector<StartedCall> BatchRunner::StartedCalls() const {
-  std::vector<StartedCall> calls;
-  calls.reserve(active_.size());
-  for (const auto& w : active_) {
-    StartedCall c{{}, w->rows_waiting(), w->schedule.iterations(), w->deadline};
-    if (batch_)
-      for (int slot : w->slots)
-        if (slot >= 0) c.running_left.push_back(w->schedule.iterations() - batch_->iteration(slot));
-    calls.push_back(std::move(c));
-  }
-  return calls;
+std::vector<int> BatchRunner::RowsEndIn() const {
+  std::vector<int> steps;
+  if (!batch_) return steps;
+  steps.reserve(batch_->active());
+  for (const auto& w : active_)
+    for (int slot : w->slots)
+      if (slot >= 0) steps.push_back(w->schedule.iterations() - batch_->iteration(slot));
+  std::sort(steps.begin(), steps.end());
+  return steps;
 }
 
 int BatchRunner::room() const {
@@ -86,28 +84,22 @@ void BatchRunner::Finish(Work& work, const absl::Status& status) {
   finish_(work, status);
 }
 
-std::shared_ptr<Work> BatchRunner::Start(std::shared_ptr<Work> w) {
-  auto refuse = [&](const absl::Status& s) {
-    Finish(*w, s);
-    return nullptr;
-  };
+void BatchRunner::Start(std::shared_ptr<Work> w) {
   // Deadline first: an expired call is also cancelled by gRPC, and the deadline is the cause.
-  if (Expired(*w, clock_.Now())) return refuse(absl::DeadlineExceededError("deadline passed while queued"));
-  if (w->cancelled) return refuse(absl::CancelledError("cancelled by the client while queued"));
+  if (Expired(*w, clock_.Now())) return Finish(*w, absl::DeadlineExceededError("deadline passed while queued"));
+  if (w->cancelled) return Finish(*w, absl::CancelledError("cancelled by the client while queued"));
   const auto t0 = clock_.Now();
-  const std::vector<StartedCall> started = StartedCalls();
-  bool must_wait = false;
-  if (auto s = admission_->Judge(*w, AdmissionPoint::Start(started), &must_wait); !s.ok()) return refuse(s);
-  if (must_wait) return w;
+  const std::vector<int> rows_end_in = RowsEndIn();
+  if (auto s = admission_->Judge(*w, AdmissionPoint::Start(wanted_rows(), rows_end_in)); !s.ok())
+    return Finish(*w, s);
   w->queue_ms = Ms(t0 - w->accepted);
   metrics_->QueueTime(w->queue_ms / 1e3);
   // Usually done already by the scheduler's prefetch thread while the request was queued.
-  if (auto s = EnsureEncoded(*EngineOf(*w), clock_, *w); !s.ok()) return refuse(s);
+  if (auto s = EnsureEncoded(*EngineOf(*w), clock_, *w); !s.ok()) return Finish(*w, s);
   w->samples.assign(w->request.targets.size(), std::vector<std::vector<Point>>(w->request.samples));
   w->slots.assign(w->total_rows(), -1);
   w->diffusion_start = clock_.Now();
   active_.push_back(std::move(w));
-  return nullptr;
 }
 
 void BatchRunner::AddRow(Work& w) {
@@ -237,7 +229,9 @@ void BatchRunner::AbortAll(const absl::Status& status) {
 
 // For admission's estimates: the rows this thread runs and how long a newcomer waits for one.
 void BatchRunner::ReportToAdmission() {
-  admission_->ReportThread(index_, StartedCalls());
+  std::vector<int> rows_end_in = RowsEndIn();
+  const int steps_until_free = batch_ && batch_->full() && !rows_end_in.empty() ? rows_end_in.front() : 0;
+  admission_->ReportThread(index_, wanted_rows(), steps_until_free, std::move(rows_end_in));
 }
 
 void BatchRunner::ReportState() {

@@ -56,15 +56,8 @@ class BatchRunner {
   int max_new_requests() const { return max_rows_ - static_cast<int>(active_.size()); }
 
   // A request taken from the queue: rejected if it expired or was cancelled there or can no
-  // longer finish in time (AdmissionPolicy::Judge at its start), otherwise encoded and admitted;
-  // or handed back (returned) while admission holds it back (starting would make an admitted
-  // call late): it goes back to the head of the queue and is judged again before the next step.
-  std::shared_ptr<Work> Start(std::shared_ptr<Work> work);
-  // The head of the queue while there is no room for it, judged where it lies (the scheduler
-  // holds its lock) as at its start, so that it is refused as soon as it can no longer finish in
-  // time: OK while it may wait, else the status to refuse it with (Refuse).
-  absl::Status JudgeWithoutRoom(Work& work) const;
-  void Refuse(Work& work, const absl::Status& status) { Finish(work, status); }
+  // longer finish in time (AdmissionPolicy::Judge at its start), otherwise encoded and admitted.
+  void Start(std::shared_ptr<Work> work);
   // Gives free rows to admitted requests with rows waiting, fairly: each free row goes to the
   // request with the fewest rows in the batch (then the fewest finished, then the earliest
   // admitted), so a small request starts at once beside a huge one instead of after it. A
@@ -74,8 +67,11 @@ class BatchRunner {
   void Step();
   // The thread found nothing to run: the time until its next step is idleness, not overhead.
   void NoteIdle() { last_step_end_.reset(); }
-  // What admission knows of the started calls, in start order (batch_projection.h).
-  std::vector<StartedCall> StartedCalls() const;
+  // Rows the started requests hold or are waiting for (may exceed the batch's capacity: admission
+  // counts a newcomer's rows beyond the room from it).
+  int wanted_rows() const;
+  // Steps until each running row ends, ascending (admission_policy.h: StepsUntilRowsFree).
+  std::vector<int> RowsEndIn() const;
   // Ends every admitted request with `status` (shutdown).
   void AbortAll(const absl::Status& status);
 

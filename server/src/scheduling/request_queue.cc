@@ -65,18 +65,4 @@ std::vector<std::shared_ptr<Work>> RequestQueue::TakeAll() {
   return out;
 }
 
-void RequestQueue::PushFront(std::vector<std::shared_ptr<Work>> works) {
-  for (auto it = works.rbegin(); it != works.rend(); ++it) {
-    work_ += (*it)->row_steps();
-    queue_.push_front(std::move(*it));
-  }
-}
-
-std::vector<StartedCall> RequestQueue::Calls() const {
-  std::vector<StartedCall> calls;
-  calls.reserve(queue_.size());
-  for (const auto& w : queue_) calls.push_back({{}, w->total_rows(), w->schedule.iterations(), w->deadline});
-  return calls;
-}
-
 }  // namespace equidiff::server

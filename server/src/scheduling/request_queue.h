@@ -9,7 +9,6 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "scheduling/batch_projection.h"
 #include "scheduling/work.h"
 
 namespace equidiff::server {
@@ -23,11 +22,8 @@ class RequestQueue {
   bool empty() const { return queue_.empty(); }
   int size() const { return static_cast<int>(queue_.size()); }
   const Work& front() const { return *queue_.front(); }
-  Work& front_mutable() { return *queue_.front(); }  // for admission to judge it where it lies
   int rows() const;                      // sample rows of every queued request
   int64_t work() const { return work_; }  // their row-steps
-  // What admission projects of them, in order (batch_projection.h).
-  std::vector<StartedCall> Calls() const;
 
   // Removes the cancelled and expired requests (they leave at once, not when their turn comes).
   std::vector<std::shared_ptr<Work>> TakeDropped(Clock::time_point now);
@@ -35,8 +31,6 @@ class RequestQueue {
   // it), at most `max_count` of them.
   std::vector<std::shared_ptr<Work>> TakeForRoom(int room, int max_count);
   std::vector<std::shared_ptr<Work>> TakeAll();
-  // Puts requests taken earlier back at the head, in the given order (no bound: they were in).
-  void PushFront(std::vector<std::shared_ptr<Work>> works);
   // The earliest queued request nobody has claimed for prefetching, among those that start
   // within the first `window_rows` rows of the queue (encoding further ahead would only hold
   // memory for contexts that are not needed soon); it is claimed. nullptr if none.

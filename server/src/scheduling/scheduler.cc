@@ -88,8 +88,7 @@ absl::Status Scheduler::Submit(std::shared_ptr<Work> work) {
     absl::MutexLock l(&mu_);
     if (!accepting_) return absl::UnavailableError("server is shutting down");
     work->accepted = clock_.Now();
-    const std::vector<StartedCall> queued = queue_.Calls();
-    if (auto s = admission_.Judge(*work, AdmissionPoint::Arrival(queued)); !s.ok()) return s;
+    if (auto s = admission_.Judge(*work, AdmissionPoint::Arrival(queue_.work())); !s.ok()) return s;
     if (auto s = queue_.Push(std::move(work)); !s.ok()) return s;
     ++in_flight_;
     metrics_->SetQueueDepth(queue_.size());
@@ -165,29 +164,10 @@ Scheduler::Intake Scheduler::TakeRequests(const BatchRunner& runner) {
   } else {
     in.fresh = queue_.TakeDropped(clock_.Now());
     for (auto& w : queue_.TakeForRoom(runner.room(), runner.max_new_requests())) in.fresh.push_back(std::move(w));
-    // Without room the head is judged where it lies, and leaves only if refused.
-    if (!runner.idle() && runner.room() <= 0 && !queue_.empty())
-      if (auto s = runner.JudgeWithoutRoom(queue_.front_mutable()); !s.ok()) {
-        in.refused_head = std::move(queue_.TakeForRoom(1, 1).front());
-        in.refused_head_status = std::move(s);
-      }
   }
   metrics_->SetQueueDepth(queue_.size());
   if (!in.fresh.empty()) prefetch_cv_.Signal();  // the prefetch window moved
   return in;
-}
-
-void Scheduler::StartTaken(BatchRunner& runner, Intake& in) {
-  std::vector<std::shared_ptr<Work>> back;
-  for (auto& w : in.fresh) {
-    if (!back.empty()) back.push_back(std::move(w));
-    else if (auto waits = runner.Start(std::move(w))) back.push_back(std::move(waits));
-  }
-  if (in.refused_head) runner.Refuse(*in.refused_head, in.refused_head_status);
-  if (back.empty()) return;
-  absl::MutexLock l(&mu_);
-  queue_.PushFront(std::move(back));
-  metrics_->SetQueueDepth(queue_.size());
 }
 
 void Scheduler::Loop(int thread_index) {
@@ -206,7 +186,7 @@ void Scheduler::Loop(int thread_index) {
       runner.AbortAll(absl::UnavailableError("server shut down during diffusion"));
       break;
     }
-    StartTaken(runner, in);
+    for (auto& w : in.fresh) runner.Start(std::move(w));
     runner.FillRows();
     if (runner.rows() == 0) {
       runner.NoteIdle();

@@ -81,9 +81,6 @@ class Scheduler {
   // What one compute thread takes from the queue before its next step.
   struct Intake {
     std::vector<std::shared_ptr<Work>> fresh;  // to start, or to reject (expired, cancelled)
-    // The queue's head, judged while no room frees and refused: its status.
-    std::shared_ptr<Work> refused_head;
-    absl::Status refused_head_status;
     bool stopping = false;
   };
   Scheduler(const Engine* engine, SchedulerOptions options, Metrics* metrics);
@@ -93,10 +90,6 @@ class Scheduler {
   void LowerPriority(const char* thread) const;
   void PrefetchLoop();  // the prefetch thread: encodes queued requests, earliest first
   Intake TakeRequests(const BatchRunner& runner);
-  // Starts the requests taken from the queue, in order; those the runner hands back (they must
-  // wait before they may join: batch_runner.h) go back to the head of the queue, with every one
-  // taken after them, so the queue keeps its order.
-  void StartTaken(BatchRunner& runner, Intake& in);
   void WaitForRequests() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Finish(Work& work, const absl::Status& status);
   void Deliver(std::shared_ptr<Work> work, int iteration, int next_k, int64_t bytes, Work::States&& states);

@@ -37,20 +37,6 @@ void StepTimes::Observe(int rows, double seconds) {
   for (int i = 0; i < b.count; ++i) b.mean_rows += b.rows[i];
   b.mean_rows /= b.count;
   b.floor = b.floor > 0 ? std::min(b.floor, b.median) : b.median;
-  std::array<double, kWindow * (kWindow - 1) / 2> slopes{};
-  int n = 0;
-  for (int i = 0; i < b.count; ++i)
-    for (int j = i + 1; j < b.count; ++j)
-      if (b.rows[i] != b.rows[j]) slopes[n++] = (b.steps[j] - b.steps[i]) / (b.rows[j] - b.rows[i]);
-  std::array<double, kWindow> step_rows{};
-  for (int i = 0; i < b.count; ++i) step_rows[i] = b.rows[i];
-  b.median_rows = MedianOf(step_rows, b.count);
-  b.slope = 0;
-  if (n > 0) {
-    auto mid = slopes.begin() + n / 2;
-    std::nth_element(slopes.begin(), mid, slopes.begin() + n);
-    b.slope = std::max(0.0, *mid);
-  }
 }
 
 bool StepTimes::known() const {
@@ -77,12 +63,7 @@ double StepTimes::Estimate(int rows, bool unloaded) const {
   const int want = BucketOf(rows);
   const auto now = clock_.Now();
   auto usable = [&](int b) { return buckets_[b].count >= kMinSteps; };
-  if (usable(want)) {
-    const Bucket& b = buckets_[want];
-    const double seconds = BucketSeconds(b, unloaded, now);
-    if (unloaded || now - b.last > kStaleAfter) return seconds;
-    return std::max(seconds / 2, seconds + b.slope * (rows - b.median_rows));
-  }
+  if (usable(want)) return BucketSeconds(buckets_[want], unloaded, now);
   int above = -1, below = -1, below2 = -1;
   for (int b = want + 1; b < kBuckets && above < 0; ++b)
     if (usable(b)) above = b;

@@ -34,8 +34,7 @@ class StepTimes {
   void Observe(int rows, double seconds);
   // False until some bucket has kMinSteps steps: nothing can be estimated before.
   bool known() const;
-  // One step of a batch of `rows` rows (>= 1), from its bucket (its median, moved along the
-  // bucket's own slope from the median batch size to `rows`) or, if that has too few steps,
+  // One step of a batch of `rows` rows (>= 1), from its bucket or, if that has too few steps,
   // from the nearest buckets that have: between a smaller and a larger batch, interpolated in
   // rows; above the largest, extrapolated along the line through the two largest (or in
   // proportion to the rows if there is one: a step costs at most that); below the smallest,
@@ -52,10 +51,6 @@ class StepTimes {
     int count = 0, next = 0;
     double median = 0, floor = 0;
     double mean_rows = 0;  // of the steps in the window
-    // Within the bucket: the median of the pairwise slopes (seconds per row) of its steps and the
-    // median of their rows, so that a batch of another size in the bucket is not judged as the
-    // bucket's typical one (Theil-Sen: robust to outlier steps as the median is).
-    double slope = 0, median_rows = 0;
     Clock::time_point last;
   };
   static int BucketOf(int rows);
