@@ -58,12 +58,6 @@ class SimThread {
     std::sort(steps.begin(), steps.end());
     return steps;
   }
-  int StepsUntilFree() const {
-    if (static_cast<int>(rows.size()) < kCapacity) return 0;
-    int steps = INT32_MAX;
-    for (const Row& r : rows) steps = std::min(steps, r.left);
-    return steps;
-  }
   void FillRows() {
     for (int c : active)
       while (calls[c].rows_added < calls[c].rows && static_cast<int>(rows.size()) < kCapacity) {
@@ -136,7 +130,7 @@ Outcome Simulate(uint32_t seed, int n_calls, double load) {
     if (WouldTakeSeconds(sim, c, at_start, clock.Now(), stepping ? step_end : clock.Now()) * margin <= left_s)
       ++out.refused_but_would_have_finished;
   };
-  auto report = [&] { policy.ReportThread(0, sim.committed_uncapped(), sim.StepsUntilFree(), sim.RowsEndIn()); };
+  auto report = [&] { policy.ReportThread(0, sim.committed_uncapped(), sim.RowsEndIn()); };
   while (out.calls < n_calls || !sim.active.empty() || !sim.queue.empty()) {
     if (out.calls < n_calls && (!stepping || next_arrival < step_end)) {
       // An arrival, judged against the state the thread reported at its last step.

@@ -144,7 +144,7 @@ TEST(AdmissionPolicyTest, ArrivalAndStartUseTheSameFormula) {
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
   const std::vector<int> rows_end_in(10, 5);  // busy, with room: 10 rows that end in 5 steps
-  p.ReportThread(0, 10, 0, rows_end_in);
+  p.ReportThread(0, 10, rows_end_in);
   const auto arrival = p.Estimate(192, 20, AdmissionPoint::Arrival(0));
   const auto start = p.Estimate(192, 20, AdmissionPoint::Start(10, rows_end_in));
   ASSERT_TRUE(arrival && start);
@@ -183,7 +183,7 @@ TEST(AdmissionPolicyTest, RowsBeyondTheRoomWaitForRowsToEnd) {
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
   std::vector<int> ends(56, 100);
   ends.insert(ends.begin(), 4, 2);
-  p.ReportThread(0, 60, 0, ends);
+  p.ReportThread(0, 60, ends);
   const auto small = p.Estimate(4, 20, AdmissionPoint::Arrival(0));  // fits in the room
   const auto large = p.Estimate(12, 20, AdmissionPoint::Arrival(0));  // 8 rows beyond it
   ASSERT_TRUE(small && large);
@@ -197,7 +197,7 @@ TEST(AdmissionPolicyTest, QueuedWorkAndFullBatchesAddTheirTime) {
   ManualClock clock;
   AdmissionPolicy p(Options(64), clock);
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
-  p.ReportThread(0, 64, 5);  // full: its first rows finish in 5 steps
+  p.ReportThread(0, 64, std::vector<int>(64, 5));  // full: its first rows finish in 5 steps
   const auto e = p.Estimate(20, 20, AdmissionPoint::Arrival(64 * 40));
   ASSERT_TRUE(e);
   EXPECT_DOUBLE_EQ(e->wait_s, 5 * 0.004);
@@ -213,14 +213,14 @@ TEST(AdmissionPolicyTest, AnIdleServerIsJudgedOnItsUnloadedTimeWhateverCameBefor
   for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(20, 0.002);
   for (int i = 0; i < 1000; ++i) p.ObserveStep(20, 1.0);         // a long slow period...
   for (int i = 0; i < 300; ++i) p.ObserveCall(10.0, 1.0);      // ...in which every call ran late
-  p.ReportThread(0, 0, 0);
+  p.ReportThread(0, 0, {});
   auto w = CallOf(20, 10);
   w->accepted = clock.Now();
   w->deadline = clock.Now() + 21ms;  // unloaded: 10 x 2 ms
   EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival(0)).ok());
   EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Start(0)).ok());
   // The same call on a busy server is judged on the recent steps and the margin.
-  p.ReportThread(0, 20, 0);
+  p.ReportThread(0, 20, {});
   EXPECT_EQ(p.Judge(*w, AdmissionPoint::Arrival(0)).code(), absl::StatusCode::kDeadlineExceeded);
 }
 

@@ -57,6 +57,23 @@ void AnnotateLock(Mutex* mu) {
   __tsan_mutex_post_lock(mu, 0, 0);
 }
 
+// A wait releases the mutex and takes it again before it returns: told to TSan around the real
+// wait (the relock once it has returned, by the guard's destructor).
+template <typename Result, typename... Args>
+Result AroundWait(Result (*real)(CondVar*, Mutex*, Args...), CondVar* cv, Mutex* mu, Args... args) {
+  struct Relock {
+    bool outermost;
+    Mutex* mu;
+    ~Relock() {
+      if (outermost) AnnotateLock(mu);
+    }
+  };
+  const Outermost call;
+  if (call.outermost) AnnotateUnlock(mu);
+  const Relock relock{call.outermost, mu};
+  return real(cv, mu, args...);
+}
+
 }  // namespace
 
 // The names Debian 12's abseil exports (absl::debian3::...), as nm -D shows them.
@@ -107,34 +124,22 @@ void TsanMutexDestroy(Mutex* mu) {
   real(mu);
 }
 
-// A wait releases the mutex and takes it again before it returns.
 void TsanCondVarWait(CondVar* cv, Mutex* mu) __asm__(WAIT);
 void TsanCondVarWait(CondVar* cv, Mutex* mu) {
   static const auto real = Real<void (*)(CondVar*, Mutex*)>(WAIT);
-  const Outermost call;
-  if (call.outermost) AnnotateUnlock(mu);
-  real(cv, mu);
-  if (call.outermost) AnnotateLock(mu);
+  AroundWait(real, cv, mu);
 }
 
 bool TsanCondVarWaitWithTimeout(CondVar* cv, Mutex* mu, Duration timeout) __asm__(WAIT_TIMEOUT);
 bool TsanCondVarWaitWithTimeout(CondVar* cv, Mutex* mu, Duration timeout) {
   static const auto real = Real<bool (*)(CondVar*, Mutex*, Duration)>(WAIT_TIMEOUT);
-  const Outermost call;
-  if (call.outermost) AnnotateUnlock(mu);
-  const bool timed_out = real(cv, mu, timeout);
-  if (call.outermost) AnnotateLock(mu);
-  return timed_out;
+  return AroundWait(real, cv, mu, timeout);
 }
 
 bool TsanCondVarWaitWithDeadline(CondVar* cv, Mutex* mu, Duration deadline) __asm__(WAIT_DEADLINE);
 bool TsanCondVarWaitWithDeadline(CondVar* cv, Mutex* mu, Duration deadline) {
   static const auto real = Real<bool (*)(CondVar*, Mutex*, Duration)>(WAIT_DEADLINE);
-  const Outermost call;
-  if (call.outermost) AnnotateUnlock(mu);
-  const bool timed_out = real(cv, mu, deadline);
-  if (call.outermost) AnnotateLock(mu);
-  return timed_out;
+  return AroundWait(real, cv, mu, deadline);
 }
 
 }  // extern "C"

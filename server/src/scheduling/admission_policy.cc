@@ -29,9 +29,14 @@ AdmissionPolicy::AdmissionPolicy(AdmissionOptions options, const TimeSource& clo
       margin_(clock, options.fixed_margin),
       threads_(std::max(1, options.compute_threads)) {}
 
-void AdmissionPolicy::ReportThread(int thread, int rows, int steps_until_free, std::vector<int> rows_end_in) {
+void AdmissionPolicy::ReportThread(int thread, int rows, std::vector<int> rows_end_in) {
   absl::MutexLock l(&mu_);
-  threads_[thread] = {rows, steps_until_free, std::move(rows_end_in)};
+  threads_[thread] = {rows, std::move(rows_end_in)};
+}
+
+int AdmissionPolicy::StepsUntilFree(const ThreadState& t) const {
+  const bool full = static_cast<int>(t.rows_end_in.size()) >= std::max(1, options_.max_batch_rows);
+  return full ? t.rows_end_in.front() : 0;
 }
 
 // Idle: nothing queued ahead and no compute thread running a row.
@@ -43,14 +48,10 @@ bool AdmissionPolicy::Idle(const AdmissionPoint& at) const {
 
 // Until the soonest compute thread has a free row: 0 if one has room now.
 double AdmissionPolicy::WaitForRowSeconds() const {
-  std::vector<ThreadState> threads;
-  {
-    absl::MutexLock l(&mu_);
-    threads = threads_;
-  }
+  absl::MutexLock l(&mu_);
   double wait_s = std::numeric_limits<double>::infinity();
-  for (const ThreadState& t : threads)
-    wait_s = std::min(wait_s, t.steps_until_free * steps_.StepSeconds(std::clamp(t.rows, 1, options_.max_batch_rows)));
+  for (const ThreadState& t : threads_)
+    wait_s = std::min(wait_s, StepsUntilFree(t) * steps_.StepSeconds(std::clamp(t.rows, 1, options_.max_batch_rows)));
   return wait_s;
 }
 
@@ -85,7 +86,7 @@ std::optional<CompletionEstimate> AdmissionPolicy::Estimate(int rows, int iterat
       absl::MutexLock l(&mu_);
       const ThreadState* least = nullptr;
       for (const ThreadState& t : threads_)
-        if (t.steps_until_free == 0 && (!least || t.rows < least->rows)) least = &t;
+        if (StepsUntilFree(t) == 0 && (!least || t.rows < least->rows)) least = &t;
       if (least) {
         least_rows = std::min(least->rows, capacity);
         overflow_steps = StepsUntilRowsFree(least->rows_end_in, least->rows + wave_rows - capacity,

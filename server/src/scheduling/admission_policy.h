@@ -70,9 +70,9 @@ class AdmissionPolicy {
   // --- What the compute threads report.
   // A step of `rows` rows that took `compute_s` (the step and the busy time since the last one).
   void ObserveStep(int rows, double compute_s) { steps_.Observe(rows, compute_s); }
-  // Compute thread `thread`'s started calls hold or wait for `rows` rows; when full, its first
-  // rows finish in `steps_until_free` steps; its running rows end in `rows_end_in` steps (ascending).
-  void ReportThread(int thread, int rows, int steps_until_free, std::vector<int> rows_end_in = {});
+  // Compute thread `thread`'s started calls hold or wait for `rows` rows; its running rows end in
+  // `rows_end_in` steps (ascending; as many as --max_batch_rows: the batch is full).
+  void ReportThread(int thread, int rows, std::vector<int> rows_end_in);
   // A call estimated at `estimated_s` took `actual_s` from acceptance (what the margin learns).
   void ObserveCall(double actual_s, double estimated_s) { margin_.Observe(actual_s, estimated_s); }
 
@@ -89,9 +89,10 @@ class AdmissionPolicy {
  private:
   struct ThreadState {
     int rows = 0;
-    int steps_until_free = 0;
     std::vector<int> rows_end_in;
   };
+  // Steps until a thread's batch has a free row: 0 unless it is full.
+  int StepsUntilFree(const ThreadState& t) const;
   bool Idle(const AdmissionPoint& at) const;
   double WaitForRowSeconds() const;
 

@@ -229,9 +229,7 @@ void BatchRunner::AbortAll(const absl::Status& status) {
 
 // For admission's estimates: the rows this thread runs and how long a newcomer waits for one.
 void BatchRunner::ReportToAdmission() {
-  std::vector<int> rows_end_in = RowsEndIn();
-  const int steps_until_free = batch_ && batch_->full() && !rows_end_in.empty() ? rows_end_in.front() : 0;
-  admission_->ReportThread(index_, wanted_rows(), steps_until_free, std::move(rows_end_in));
+  admission_->ReportThread(index_, wanted_rows(), RowsEndIn());
 }
 
 void BatchRunner::ReportState() {
