@@ -107,6 +107,30 @@ TEST_F(ClientServerTest, ShortLoadRunHasZeroErrorsAndConsistentCounts) {
   EXPECT_EQ(open.ok, open.completed);
 }
 
+// An open-loop run destroys its finished calls while it sends: it once kept every call to the
+// end of the run, and the client grew by ~15 MB/s at 870 calls/s (the page faults of that
+// growth cost more CPU than the calls, and took it from the server the soak measured).
+TEST_F(ClientServerTest, OpenLoopRunsReleaseFinishedCallsWhileSending) {
+  std::mt19937 gen(5);
+  LoadOptions o;
+  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
+  auto r = SceneFromSample(testing::RandomScene(gen, 0), std::vector<Point>(25), "t").request;
+  r.set_samples_per_target(2);
+  r.set_sampler(v1::SAMPLER_DDIM);
+  r.set_ddim_steps(2);
+  o.requests.push_back(r);
+  o.rate = 300;
+  o.duration_s = 2.0;
+  o.warmup_s = 0;
+  o.progress = false;
+  const LoadReport report = RunLoad(o);
+  ASSERT_GT(report.sent, 300);  // enough calls that holding them all would show
+  EXPECT_EQ(report.completed, report.sent);
+  // Held at most: those in flight and those finished within one 200 ms release period.
+  EXPECT_LT(report.peak_calls_held, report.sent / 3) << report.ToText();
+  EXPECT_EQ(report.ToJson()["peak_calls_held"].get<int64_t>(), report.peak_calls_held);
+}
+
 TEST_F(ClientServerTest, PredictionPlotHasEveryLayer) {
   std::mt19937 gen(4);
   Scene scene = testing::RandomScene(gen, 3);

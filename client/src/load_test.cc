@@ -208,30 +208,19 @@ LoadReport RunLoad(const LoadOptions& o) {
       ++run.in_flight;
       run.outstanding.emplace(call.get(), call);
       if (call->measured) ++report.sent;
+      report.peak_calls_held =
+          std::max(report.peak_calls_held, static_cast<int64_t>(run.outstanding.size() + run.finished.size()));
     }
     Call* raw = call.get();  // owned by run.outstanding until done() hands it to run.finished
     stub->async()->Predict(&raw->ctx, &req, &raw->response, [raw, &done](grpc::Status s) { done(raw, s); });
   };
 
-  if (o.rate > 0) {
-    const auto gap = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o.rate));
-    auto at = t0;
-    while (at < end) {
-      std::this_thread::sleep_until(at);
-      send();
-      at += gap;
-    }
-  } else {
-    for (int i = 0; i < o.concurrency; ++i) send();
-  }
-  // Progress while the run lasts, then wait for the stragglers; calls still out 5 s past their
-  // deadline are cancelled, and their callbacks (which gRPC then runs promptly) awaited.
-  const auto cancel_at = end + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.deadline_s + 5));
-  bool cancelled = false;
+  // Every 200 ms, while calls are sent and after: the finished calls are destroyed and progress
+  // is printed. The open loop's sender does it between sends: left to the end of the run, the
+  // finished calls (each holding its gRPC call's memory) grew the client by ~15 MB/s at 870
+  // calls/s, and the fresh pages' faults cost more CPU than the calls themselves.
   auto last_print = Clock::now();
-  std::unique_lock<std::mutex> l(run.mu);
-  while (Clock::now() < end || run.in_flight > 0) {
-    run.cv.wait_for(l, std::chrono::milliseconds(200));
+  auto tidy = [&](std::unique_lock<std::mutex>& l) {
     ReleaseFinished(run, l);
     if (o.progress && Clock::now() - last_print > std::chrono::seconds(1)) {
       last_print = Clock::now();
@@ -239,6 +228,33 @@ LoadReport RunLoad(const LoadOptions& o) {
       std::fprintf(stderr, "\r%.0f s: %lld done, %lld in flight%s   ", el, static_cast<long long>(report.completed),
                    static_cast<long long>(run.in_flight), last_print < measure_from ? " (warm-up)" : "");
     }
+  };
+  constexpr auto kTidyEvery = std::chrono::milliseconds(200);
+  if (o.rate > 0) {
+    const auto gap = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o.rate));
+    auto at = t0;
+    auto tidy_at = t0 + kTidyEvery;
+    while (at < end) {
+      std::this_thread::sleep_until(at);
+      send();
+      at += gap;
+      if (Clock::now() >= tidy_at) {
+        std::unique_lock<std::mutex> l(run.mu);
+        tidy(l);
+        tidy_at = Clock::now() + kTidyEvery;
+      }
+    }
+  } else {
+    for (int i = 0; i < o.concurrency; ++i) send();
+  }
+  // Then wait for the stragglers; calls still out 5 s past their deadline are cancelled, and
+  // their callbacks (which gRPC then runs promptly) awaited.
+  const auto cancel_at = end + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.deadline_s + 5));
+  bool cancelled = false;
+  std::unique_lock<std::mutex> l(run.mu);
+  while (Clock::now() < end || run.in_flight > 0) {
+    run.cv.wait_for(l, kTidyEvery);
+    tidy(l);
     if (!cancelled && Clock::now() > cancel_at) {
       cancelled = true;
       std::vector<std::shared_ptr<Call>> left;
@@ -286,6 +302,7 @@ nlohmann::json LoadReport::ToJson() const {
                       {"failures", FailuresJson(failure_latency_ms)},
                       {"timeline", TimelineJson(completions, window_s)},
                       {"server_ms", {{"queue", server_queue_ms}, {"context", server_context_ms}, {"diffusion", server_diffusion_ms}}},
+                      {"peak_calls_held", peak_calls_held},
                       {"concurrency", st.concurrency}, {"rate", st.rate}};
   j["settings"] = {{"address", st.address}, {"mode", st.mode}, {"concurrency", st.concurrency}, {"rate", st.rate},
                    {"duration_s", st.duration_s}, {"warmup_s", st.warmup_s}, {"deadline_s", st.deadline_s},

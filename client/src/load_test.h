@@ -63,6 +63,9 @@ struct LoadReport {
   double window_s = 0;
   int64_t samples = 0;
   double server_queue_ms = 0, server_context_ms = 0, server_diffusion_ms = 0;  // means over OK replies
+  // The most calls the client held at once: in flight, or finished and not yet destroyed (the
+  // client's own memory; finished calls are destroyed every 200 ms).
+  int64_t peak_calls_held = 0;
   nlohmann::json ToJson() const;
   std::string ToText() const;
 };
