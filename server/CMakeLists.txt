@@ -15,7 +15,7 @@ target_link_libraries(equidiff_server_metrics PUBLIC absl::synchronization absl:
 target_compile_options(equidiff_server_metrics PRIVATE -Wall -Wextra)
 
 add_library(equidiff_scheduler
-  src/scheduling/clock.cc src/scheduling/step_times.cc src/scheduling/estimate_margin.cc
+  src/scheduling/clock.cc src/scheduling/step_times.cc src/scheduling/estimate_margin.cc src/scheduling/deadline_reserve.cc
   src/scheduling/admission_policy.cc src/scheduling/request_queue.cc src/scheduling/work_encoding.cc
   src/scheduling/batch_runner.cc src/scheduling/completion_executor.cc src/scheduling/scheduler.cc)
 target_include_directories(equidiff_scheduler PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -5,12 +5,14 @@
 // idle and alternating load and quiet. The randomized simulation of arrivals is in
 // admission_simulation_test.cc.
 #include <atomic>
+#include <cmath>
 #include <future>
 #include <random>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "scheduling/admission_policy.h"
+#include "scheduling/deadline_reserve.h"
 #include "scheduling/scheduler.h"
 #include "support/scheduler_work.h"
 #include "support/test_scenes.h"
@@ -127,6 +129,53 @@ std::shared_ptr<Work> CallOf(int rows, int iterations) {
 }
 
 AdmissionOptions Options(int max_batch_rows = 64) { return {true, 0, 1, max_batch_rows}; }
+
+// --- DeadlineReserve ------------------------------------------------------------------------
+
+// 1 % of the timeout, plus the largest lead of the last minute, at most a tenth of the timeout;
+// leads are forgotten after a minute, so a burst of slow arrivals holds calls back for a minute
+// at most.
+TEST(DeadlineReserveTest, IsAHundredthOfTheTimeoutPlusTheRecentLeadsCappedAtATenth) {
+  ManualClock clock;
+  DeadlineReserve r(clock);
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.5), 0.005);
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0), 0);
+  r.ObserveLead(-0.2);  // a cancel after our deadline says nothing about the client's
+  r.ObserveLead(std::nan(""));
+  EXPECT_DOUBLE_EQ(r.largest_lead_s(), 0);
+  r.ObserveLead(0.003);
+  clock.Advance(30s);
+  r.ObserveLead(0.002);
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.5), 0.008);
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.02), 0.002);  // capped at a tenth of a 20 ms timeout
+  clock.Advance(31s);                           // the 3 ms lead is past a minute old
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.5), 0.007);
+  clock.Advance(30s);
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.5), 0.005);
+  for (int i = 0; i < 1000; ++i) r.ObserveLead(10.0);  // however many, however large: a tenth
+  EXPECT_DOUBLE_EQ(r.SecondsFor(0.5), 0.05);
+}
+
+// The reserve comes off the time left at arrival and at start, and the refusal says so; a lead
+// seen (gRPC cancelled a call at the client's deadline) enlarges it.
+TEST(AdmissionPolicyTest, TheReplyReserveComesOffTheTimeLeft) {
+  ManualClock clock;
+  AdmissionPolicy p(Options(64), clock);
+  for (int i = 0; i < StepTimes::kWindow; ++i) p.ObserveStep(64, 0.004);
+  p.ReportThread(0, 64, std::vector<int>(64, 1));  // busy: full, a row frees after one step
+  auto w = CallOf(20, 10);
+  w->accepted = clock.Now();
+  // 1 step's wait + 10 steps of 64 rows: 44 ms x 1.25 margin = 55 ms.
+  w->deadline = clock.Now() + 56ms;  // fits, less 0.56 ms kept back
+  EXPECT_TRUE(p.Judge(*w, AdmissionPoint::Arrival(0)).ok());
+  p.ObserveDeadlineLead(0.002);  // now 2.56 ms are kept back: 53.44 ms left
+  const absl::Status refused = p.Judge(*w, AdmissionPoint::Arrival(0));
+  EXPECT_EQ(refused.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(refused.message(), HasSubstr("deadline in 56 ms (2.6 ms of it kept for the reply)"));
+  const absl::Status at_start = p.Judge(*w, AdmissionPoint::Start(64, std::vector<int>(64, 1)));
+  EXPECT_EQ(at_start.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(at_start.message(), HasSubstr("(less 2.6 ms kept for the reply)"));
+}
 
 TEST(AdmissionPolicyTest, AdmitsEverythingUntilItHasMeasuredSteps) {
   ManualClock clock;

@@ -18,6 +18,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 #include "equidiff/data/dataset_io.h"
 #include "equidiff/data/sample_builder.h"
 #include "google/protobuf/util/json_util.h"
@@ -300,6 +301,9 @@ int main(int argc, char** argv) {
   usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "client/src/main.cc"); };
   absl::SetFlagsUsageConfig(usage);
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  // Debian builds abseil with its mutex deadlock detector on: a graph update at every lock of
+  // gRPC's and our mutexes, measured at 2 % of the load client's time (docs/benchmarks.md).
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   const std::string cmd = args.size() > 1 ? args[1] : "";
   if (cmd == "predict") return Predict(false);
   if (cmd == "stream") return Predict(true);

@@ -43,12 +43,18 @@ bool DeadlinePassed(grpc::CallbackServerContext* ctx, std::chrono::system_clock:
   return std::chrono::system_clock::now() + slack >= ctx->deadline();
 }
 
+// A cancel that counts as the deadline: the work learns how far ahead of ours the client's ran.
+void MarkDeadlinePassed(grpc::CallbackServerContext* ctx, Work& work) {
+  work.client_deadline_lead_s = std::chrono::duration<double>(ctx->deadline() - std::chrono::system_clock::now()).count();
+  work.deadline_passed = true;
+}
+
 class PredictReactor final : public grpc::ServerUnaryReactor {
  public:
   explicit PredictReactor(grpc::CallbackServerContext* ctx) : ctx_(ctx) {}
   void OnCancel() override {
     if (!work) return;
-    if (DeadlinePassed(ctx_, accepted_)) work->deadline_passed = true;
+    if (DeadlinePassed(ctx_, accepted_)) MarkDeadlinePassed(ctx_, *work);
     work->cancelled = true;
   }
   void OnDone() override { delete this; }
@@ -112,7 +118,7 @@ class StreamReactor final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     cancelled_ = true;
     deadline_ = DeadlinePassed(ctx_, accepted_);
     if (!work) return;
-    if (deadline_) work->deadline_passed = true;
+    if (deadline_) MarkDeadlinePassed(ctx_, *work);
     work->cancelled = true;
   }
   void OnDone() override {

@@ -11,6 +11,7 @@
 #include "absl/flags/usage.h"
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
+#include "absl/synchronization/mutex.h"
 #include "ops/thread_priority.h"
 #include "ops/inference_server.h"
 #include "ops/signal_inbox.h"
@@ -150,6 +151,9 @@ int main(int argc, char** argv) {
   usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "server/src/ops/main.cc"); };
   absl::SetFlagsUsageConfig(usage);
   absl::ParseCommandLine(argc, argv);
+  // Debian builds abseil with its mutex deadlock detector on: a graph update at every lock of
+  // gRPC's and our mutexes, measured at 2 % of the load client's time (docs/benchmarks.md).
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   spdlog::level::level_enum level;
   if (!ParseLogLevel(absl::GetFlag(FLAGS_log_level), &level)) {
     std::fprintf(stderr, "--log_level '%s': expected trace, debug, info, warn, error, critical or off\n",

@@ -27,6 +27,7 @@ AdmissionPolicy::AdmissionPolicy(AdmissionOptions options, const TimeSource& clo
       clock_(clock),
       steps_(clock),
       margin_(clock, options.fixed_margin),
+      reserve_(clock),
       threads_(std::max(1, options.compute_threads)) {}
 
 void AdmissionPolicy::ReportThread(int thread, int rows, std::vector<int> rows_end_in) {
@@ -109,7 +110,9 @@ absl::Status AdmissionPolicy::Judge(Work& w, const AdmissionPoint& at) const {
   if (!options_.reject_late || !w.deadline) return absl::OkStatus();
   const auto now = clock_.Now();
   const double margin = e->idle ? 1.0 : margin_.margin();
-  const double left_s = Seconds(*w.deadline - now);
+  // The time left, less what the reply needs to reach the client before the client's deadline.
+  const double reserve_s = reserve_.SecondsFor(Seconds(*w.deadline - w.accepted));
+  const double left_s = Seconds(*w.deadline - now) - reserve_s;
   if (e->total_s() * margin <= left_s) return absl::OkStatus();
   const std::string terms = absl::StrFormat(
       "%d x %d iterations at %.2f ms/step of %d rows%s", e->waves, e->iterations, e->step_s * 1e3, e->batch_rows,
@@ -117,13 +120,14 @@ absl::Status AdmissionPolicy::Judge(Work& w, const AdmissionPoint& at) const {
   if (arrival)
     return absl::DeadlineExceededError(absl::StrFormat(
         "cannot finish before the deadline: estimated %.0f ms (%.0f ms until a batch row frees, %d queued row-steps "
-        "ahead taking %.0f ms, then %s) x %.2f margin, deadline in %.0f ms",
-        e->total_s() * 1e3, e->wait_s * 1e3, at.queued_row_steps, e->queue_s * 1e3, terms, margin, left_s * 1e3));
+        "ahead taking %.0f ms, then %s) x %.2f margin, deadline in %.0f ms (%.1f ms of it kept for the reply)",
+        e->total_s() * 1e3, e->wait_s * 1e3, at.queued_row_steps, e->queue_s * 1e3, terms, margin,
+        (left_s + reserve_s) * 1e3, reserve_s * 1e3));
   w.projected_s = Seconds(now - w.accepted) + e->total_s();
   return absl::DeadlineExceededError(absl::StrFormat(
-      "cannot finish before the deadline: its %s need an estimated %.0f ms x %.2f margin, %.0f ms left after %.0f ms "
-      "queued; not started",
-      terms, e->total_s() * 1e3, margin, left_s * 1e3, Seconds(now - w.accepted) * 1e3));
+      "cannot finish before the deadline: its %s need an estimated %.0f ms x %.2f margin, %.0f ms left (less %.1f ms "
+      "kept for the reply) after %.0f ms queued; not started",
+      terms, e->total_s() * 1e3, margin, (left_s + reserve_s) * 1e3, reserve_s * 1e3, Seconds(now - w.accepted) * 1e3));
 }
 
 }  // namespace equidiff::server

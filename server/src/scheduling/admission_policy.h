@@ -21,6 +21,7 @@
 #include "absl/types/span.h"
 #include "absl/synchronization/mutex.h"
 #include "scheduling/clock.h"
+#include "scheduling/deadline_reserve.h"
 #include "scheduling/estimate_margin.h"
 #include "scheduling/step_times.h"
 #include "scheduling/work.h"
@@ -75,10 +76,14 @@ class AdmissionPolicy {
   void ReportThread(int thread, int rows, std::vector<int> rows_end_in);
   // A call estimated at `estimated_s` took `actual_s` from acceptance (what the margin learns).
   void ObserveCall(double actual_s, double estimated_s) { margin_.Observe(actual_s, estimated_s); }
+  // gRPC cancelled a call because the client's deadline passed, `lead_s` before ours.
+  void ObserveDeadlineLead(double lead_s) { reserve_.ObserveLead(lead_s); }
 
   // --- Decisions.
   bool known() const { return steps_.known(); }
   double margin() const { return margin_.margin(); }
+  // Kept back from a call's time left for its reply to reach the client (deadline_reserve.h).
+  double reserve_s(double timeout_s) const { return reserve_.SecondsFor(timeout_s); }
   // nullopt until enough steps were seen to estimate anything.
   std::optional<CompletionEstimate> Estimate(int rows, int iterations, const AdmissionPoint& at) const;
   // OK, or DEADLINE_EXCEEDED whose message gives the estimate's terms. On arrival it records
@@ -100,6 +105,7 @@ class AdmissionPolicy {
   const TimeSource& clock_;
   StepTimes steps_;
   EstimateMargin margin_;
+  DeadlineReserve reserve_;
   mutable absl::Mutex mu_;
   std::vector<ThreadState> threads_ ABSL_GUARDED_BY(mu_);
 };

@@ -121,6 +121,7 @@ void Scheduler::Finish(Work& work, const absl::Status& status) {
     admission_.ObserveCall(work.projected_s > 0 ? work.projected_s : took_s, work.estimate_s);
     metrics_->SetAdmissionMargin(admission_.margin());
   }
+  if (work.deadline_passed) admission_.ObserveDeadlineLead(work.client_deadline_lead_s);
   // The call counts as in flight until its reply is delivered, so Drain waits for that too.
   Run([this, keep = work.shared_from_this(), status] {
     if (keep->on_done) keep->on_done(status, *keep);

@@ -29,6 +29,9 @@ struct Work : std::enable_shared_from_this<Work> {
   std::optional<Clock::time_point> deadline;  // on the scheduler's clock
   std::atomic<bool> cancelled{false};
   std::atomic<bool> deadline_passed{false};  // gRPC cancelled the call because its deadline passed
+  // When gRPC cancelled it at the client's deadline: how long before ours that came (set before
+  // deadline_passed; what admission's reply reserve learns, deadline_reserve.h).
+  std::atomic<double> client_deadline_lead_s{0};
   Clock::time_point accepted;  // set by Scheduler::Submit
   // Admission's estimate of acceptance to finish, in seconds (0: none made), and, for a call
   // refused when it left the queue, when it would have finished: what EstimateMargin learns from.
