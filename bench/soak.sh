@@ -32,7 +32,8 @@ mkdir -p "$out"
 cmake --build "$build" -j2 --target equidiff_server equidiff_client >/dev/null
 port=50578
 source bench/lib.sh
-trap 'kill ${srv:-} 2>/dev/null || true' EXIT
+# Waits for the server to exit, so that a soak started right after this one finds its ports free.
+trap 'kill ${srv:-} 2>/dev/null && wait ${srv:-} 2>/dev/null; true' EXIT
 # shellcheck disable=SC2086
 start_server "$build" $port --weights "$weights" --metrics_address 127.0.0.1:$metrics_port \
   ${threads:+--compute_threads "$threads"} --log_level warn $server_flags

@@ -75,21 +75,28 @@ class ClientServerTest : public ::testing::Test {
   std::unique_ptr<server::InferenceServer> server_;
 };
 
-TEST_F(ClientServerTest, ShortLoadRunHasZeroErrorsAndConsistentCounts) {
-  std::mt19937 gen(3);
+// Options of a load run against `port`: `scenes` random scenes, each a DDIM call of `samples`
+// samples and `steps` steps, no progress line.
+LoadOptions DdimLoadOptions(int port, uint32_t seed, int scenes, int samples, int steps) {
+  std::mt19937 gen(seed);
   LoadOptions o;
-  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
-  for (int i = 0; i < 5; ++i) {
+  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(port));
+  for (int i = 0; i < scenes; ++i) {
     auto r = SceneFromSample(testing::RandomScene(gen, i), std::vector<Point>(25), "t").request;
-    r.set_samples_per_target(4);
+    r.set_samples_per_target(samples);
     r.set_sampler(v1::SAMPLER_DDIM);
-    r.set_ddim_steps(10);
+    r.set_ddim_steps(steps);
     o.requests.push_back(r);
   }
+  o.progress = false;
+  return o;
+}
+
+TEST_F(ClientServerTest, ShortLoadRunHasZeroErrorsAndConsistentCounts) {
+  LoadOptions o = DdimLoadOptions(server_->port(), 3, 5, 4, 10);
   o.concurrency = 4;
   o.duration_s = 1.0;
   o.warmup_s = 0.2;
-  o.progress = false;
   LoadReport r = RunLoad(o);
   EXPECT_GT(r.ok, 10);
   EXPECT_EQ(r.ok, r.completed);
@@ -111,18 +118,10 @@ TEST_F(ClientServerTest, ShortLoadRunHasZeroErrorsAndConsistentCounts) {
 // end of the run, and the client grew by ~15 MB/s at 870 calls/s (the page faults of that
 // growth cost more CPU than the calls, and took it from the server the soak measured).
 TEST_F(ClientServerTest, OpenLoopRunsReleaseFinishedCallsWhileSending) {
-  std::mt19937 gen(5);
-  LoadOptions o;
-  o.channel = *MakeChannel("127.0.0.1:" + std::to_string(server_->port()));
-  auto r = SceneFromSample(testing::RandomScene(gen, 0), std::vector<Point>(25), "t").request;
-  r.set_samples_per_target(2);
-  r.set_sampler(v1::SAMPLER_DDIM);
-  r.set_ddim_steps(2);
-  o.requests.push_back(r);
+  LoadOptions o = DdimLoadOptions(server_->port(), 5, 1, 2, 2);
   o.rate = 300;
   o.duration_s = 2.0;
   o.warmup_s = 0;
-  o.progress = false;
   const LoadReport report = RunLoad(o);
   ASSERT_GT(report.sent, 300);  // enough calls that holding them all would show
   EXPECT_EQ(report.completed, report.sent);
