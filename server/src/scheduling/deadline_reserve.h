@@ -2,8 +2,8 @@
 // own timer fires at its deadline, which comes before ours: our deadline is the timeout gRPC
 // received plus the moment the request arrived, so it runs late by the request's transit, and
 // the reply still has to travel back after our last step. Without a reserve, calls that
-// finished just inside our deadline expired at the client (10-21 per minute of the DDIM-20
-// soak, all within 3.5 ms of the 500 ms deadline; docs/admission.md#the-reply-reserve).
+// finished just inside our deadline expired at the client (21 in a 20 s DDIM-20 overload run,
+// all within 3.5 ms after the 500 ms deadline; docs/admission.md#the-reply-reserve).
 //
 // The reserve is 1 % of the call's timeout plus the largest lead seen in the last kMaxAge: when
 // gRPC cancels a call because the client's deadline passed, our deadline minus that moment is
