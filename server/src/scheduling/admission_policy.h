@@ -82,8 +82,6 @@ class AdmissionPolicy {
   // --- Decisions.
   bool known() const { return steps_.known(); }
   double margin() const { return margin_.margin(); }
-  // Kept back from a call's time left for its reply to reach the client (deadline_reserve.h).
-  double reserve_s(double timeout_s) const { return reserve_.SecondsFor(timeout_s); }
   // nullopt until enough steps were seen to estimate anything.
   std::optional<CompletionEstimate> Estimate(int rows, int iterations, const AdmissionPoint& at) const;
   // OK, or DEADLINE_EXCEEDED whose message gives the estimate's terms. On arrival it records
